@@ -1,0 +1,125 @@
+//! Delay lines: the integer-frame delay of Eq. (2.5) and a fractional delay by
+//! linear interpolation. (The discrete Pade fractional delay, Eqs. (2.7)-(2.8),
+//! is an [`crate::iir::Iir`].)
+
+use crate::error::{Error, Result};
+
+/// Largest delay, in frames, a delay line accepts (about 18 minutes at 60 Hz).
+pub const MAX_DELAY_FRAMES: usize = 1 << 16;
+
+/// `y(k) = x(k - n)`, Eq. (2.5). The history is primed with the first sample,
+/// so the line starts as if the input had been constant before.
+#[derive(Debug, Clone)]
+pub struct DelayLine {
+    buf: Vec<f64>,
+    head: usize,
+    primed: bool,
+}
+
+impl DelayLine {
+    /// A delay of `frames` whole frames (0 passes the input through).
+    pub fn new(frames: usize) -> Result<Self> {
+        if frames > MAX_DELAY_FRAMES {
+            return Err(Error::param("frames", format!("{frames} exceeds the maximum {MAX_DELAY_FRAMES}")));
+        }
+        Ok(DelayLine { buf: vec![0.0; frames + 1], head: 0, primed: false })
+    }
+
+    /// The delay in frames.
+    pub fn frames(&self) -> usize {
+        self.buf.len() - 1
+    }
+
+    /// Push `x` and return the sample `frames` steps old.
+    #[inline]
+    pub fn step(&mut self, x: f64) -> f64 {
+        if !self.primed {
+            self.buf.fill(x);
+            self.primed = true;
+        }
+        self.buf[self.head] = x;
+        self.head += 1;
+        if self.head == self.buf.len() {
+            self.head = 0;
+        }
+        // After the increment, `head` points at the oldest sample.
+        self.buf[self.head]
+    }
+
+    /// The sample `lag` frames old (0 = the newest) without pushing; `lag`
+    /// must not exceed [`DelayLine::frames`].
+    #[inline]
+    pub fn lagged(&self, lag: usize) -> f64 {
+        let n = self.buf.len();
+        self.buf[(self.head + n - 1 - lag) % n]
+    }
+
+    /// Forget the history.
+    pub fn reset(&mut self) {
+        self.buf.fill(0.0);
+        self.head = 0;
+        self.primed = false;
+    }
+}
+
+/// Delay of a non-integer number of frames `d = n + f` by linear interpolation:
+/// `y(k) = (1 - f) x(k - n) + f x(k - n - 1)`.
+#[derive(Debug, Clone)]
+pub struct LinearFractionalDelay {
+    line: DelayLine,
+    whole: usize,
+    frac: f64,
+}
+
+impl LinearFractionalDelay {
+    /// `delay_frames >= 0`, finite.
+    pub fn new(delay_frames: f64) -> Result<Self> {
+        if !delay_frames.is_finite() || delay_frames < 0.0 {
+            return Err(Error::param("delay_frames", format!("must be finite and >= 0, got {delay_frames}")));
+        }
+        if delay_frames > MAX_DELAY_FRAMES as f64 {
+            return Err(Error::param("delay_frames", format!("{delay_frames} exceeds the maximum {MAX_DELAY_FRAMES}")));
+        }
+        let whole = delay_frames.floor() as usize;
+        let frac = delay_frames - whole as f64;
+        Ok(LinearFractionalDelay { line: DelayLine::new(whole + 1)?, whole, frac })
+    }
+
+    /// One sample.
+    #[inline]
+    pub fn step(&mut self, x: f64) -> f64 {
+        self.line.step(x);
+        (1.0 - self.frac) * self.line.lagged(self.whole) + self.frac * self.line.lagged(self.whole + 1)
+    }
+
+    /// Forget the history.
+    pub fn reset(&mut self) {
+        self.line.reset();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integer_delay_shifts() {
+        let mut d = DelayLine::new(3).unwrap();
+        let out: Vec<f64> = (1..=7).map(|k| d.step(k as f64)).collect();
+        assert_eq!(out, vec![1.0, 1.0, 1.0, 1.0, 2.0, 3.0, 4.0]);
+        let mut z = DelayLine::new(0).unwrap();
+        assert_eq!(z.step(5.0), 5.0);
+    }
+
+    #[test]
+    fn fractional_interpolates() {
+        let mut d = LinearFractionalDelay::new(1.25).unwrap();
+        let out: Vec<f64> = (0..6).map(|k| d.step(k as f64)).collect();
+        // A ramp delayed by 1.25 frames, after priming with 0.
+        for (k, y) in out.iter().enumerate().skip(3) {
+            assert!((y - (k as f64 - 1.25)).abs() < 1e-12);
+        }
+        assert!(LinearFractionalDelay::new(-0.5).is_err());
+        assert!(LinearFractionalDelay::new(f64::INFINITY).is_err());
+    }
+}

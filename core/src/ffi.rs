@@ -1,0 +1,289 @@
+//! C ABI. The header is `core/include/delaycomp.h` (kept in the repository;
+//! `tests/header.rs` fails when an export here is missing from it).
+//!
+//! Conventions: opaque handles, `dc_<type>_<verb>` names, a [`DcStatus`]
+//! from every fallible call, no partial success (on error, outputs are left
+//! untouched), every export inside `catch_unwind` so no panic crosses the
+//! boundary, and `dc_filter_free(NULL)` allowed.
+#![allow(unsafe_code)]
+
+use std::ffi::{c_char, CStr};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use crate::error::Error;
+use crate::filter::Filter;
+
+/// Status of a C call. 0 is success.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DcStatus {
+    /// Success.
+    Ok = 0,
+    /// A required pointer was NULL.
+    NullPointer = 1,
+    /// The JSON text was not UTF-8.
+    Utf8 = 2,
+    /// The JSON text did not parse.
+    Json = 3,
+    /// A design parameter is invalid, or the kind or version is unknown.
+    InvalidParameter = 4,
+    /// A buffer length does not match the filter.
+    Shape = 5,
+    /// A caller-supplied text buffer is too small.
+    BufferTooSmall = 6,
+    /// An internal error (a caught panic); the handle should be freed.
+    Internal = 7,
+}
+
+/// Opaque filter handle.
+pub struct DcFilter(Filter);
+
+fn status_of(e: &Error) -> DcStatus {
+    match e {
+        Error::Json { .. } => DcStatus::Json,
+        Error::Shape(_) => DcStatus::Shape,
+        _ => DcStatus::InvalidParameter,
+    }
+}
+
+/// Copy `msg` NUL-terminated into `buf` (truncating), if `buf` is not NULL.
+unsafe fn write_msg(buf: *mut c_char, len: usize, msg: &str) {
+    if buf.is_null() || len == 0 {
+        return;
+    }
+    let bytes = msg.as_bytes();
+    let n = bytes.len().min(len - 1);
+    std::ptr::copy_nonoverlapping(bytes.as_ptr() as *const c_char, buf, n);
+    *buf.add(n) = 0;
+}
+
+fn guard(f: impl FnOnce() -> DcStatus) -> DcStatus {
+    catch_unwind(AssertUnwindSafe(f)).unwrap_or(DcStatus::Internal)
+}
+
+/// Build a filter from a NUL-terminated JSON design for `channels` channels.
+/// On success `*out` owns a new handle, to be released with `dc_filter_free`.
+/// On failure `*out` is unchanged and, if `err` is not NULL, a message naming
+/// the parameter (or JSON line and column) is written to `err` (at most
+/// `err_len` bytes, NUL-terminated).
+///
+/// # Safety
+/// `json` must be a valid C string; `out` a valid pointer; `err` NULL or
+/// writable for `err_len` bytes.
+#[no_mangle]
+pub unsafe extern "C" fn dc_filter_new(
+    json: *const c_char,
+    channels: usize,
+    out: *mut *mut DcFilter,
+    err: *mut c_char,
+    err_len: usize,
+) -> DcStatus {
+    guard(|| {
+        if json.is_null() || out.is_null() {
+            write_msg(err, err_len, "json and out must not be NULL");
+            return DcStatus::NullPointer;
+        }
+        let text = match CStr::from_ptr(json).to_str() {
+            Ok(t) => t,
+            Err(e) => {
+                write_msg(err, err_len, &format!("JSON design is not UTF-8: {e}"));
+                return DcStatus::Utf8;
+            }
+        };
+        match Filter::from_json(text, channels) {
+            Ok(f) => {
+                *out = Box::into_raw(Box::new(DcFilter(f)));
+                DcStatus::Ok
+            }
+            Err(e) => {
+                write_msg(err, err_len, &e.to_string());
+                status_of(&e)
+            }
+        }
+    })
+}
+
+/// Release a handle. NULL is allowed and ignored.
+///
+/// # Safety
+/// `f` must be NULL or a handle from `dc_filter_new` not yet freed.
+#[no_mangle]
+pub unsafe extern "C" fn dc_filter_free(f: *mut DcFilter) {
+    if !f.is_null() {
+        let _ = catch_unwind(AssertUnwindSafe(|| drop(Box::from_raw(f))));
+    }
+}
+
+/// One frame: `x` holds `n_x = channels * n_inputs` values, channel-major
+/// (`x[ch * n_inputs + i]`); writes `n_out = channels` outputs.
+///
+/// # Safety
+/// `f` a live handle; `x` readable for `n_x` doubles; `out` writable for `n_out`.
+#[no_mangle]
+pub unsafe extern "C" fn dc_filter_step(
+    f: *mut DcFilter,
+    x: *const f64,
+    n_x: usize,
+    out: *mut f64,
+    n_out: usize,
+) -> DcStatus {
+    guard(|| {
+        if f.is_null() || x.is_null() || out.is_null() {
+            return DcStatus::NullPointer;
+        }
+        let xs = std::slice::from_raw_parts(x, n_x);
+        let os = std::slice::from_raw_parts_mut(out, n_out);
+        match (*f).0.step(xs, os) {
+            Ok(()) => DcStatus::Ok,
+            Err(e) => status_of(&e),
+        }
+    })
+}
+
+/// Many frames: `signals[i]` points at `n_samples * channels` doubles of input
+/// `i`, sample-major (`signals[i][k * channels + ch]`); `out` receives
+/// `n_samples * channels` doubles in the same layout.
+///
+/// # Safety
+/// `f` a live handle; `signals` an array of `n_signals` valid pointers, each
+/// readable for `n_samples * channels` doubles; `out` writable for as many.
+#[no_mangle]
+pub unsafe extern "C" fn dc_filter_process(
+    f: *mut DcFilter,
+    signals: *const *const f64,
+    n_signals: usize,
+    n_samples: usize,
+    out: *mut f64,
+) -> DcStatus {
+    guard(|| {
+        if f.is_null() || signals.is_null() || out.is_null() {
+            return DcStatus::NullPointer;
+        }
+        let filt = &mut (*f).0;
+        let len = match n_samples.checked_mul(filt.channels()) {
+            Some(l) => l,
+            None => return DcStatus::Shape,
+        };
+        if n_signals != filt.inputs().len() {
+            return DcStatus::Shape;
+        }
+        let ptrs = std::slice::from_raw_parts(signals, n_signals);
+        if ptrs.iter().any(|p| p.is_null()) {
+            return DcStatus::NullPointer;
+        }
+        let mut sl: [&[f64]; crate::filter::MAX_INPUTS] = [&[]; crate::filter::MAX_INPUTS];
+        for (i, p) in ptrs.iter().enumerate() {
+            sl[i] = std::slice::from_raw_parts(*p, len);
+        }
+        let os = std::slice::from_raw_parts_mut(out, len);
+        match filt.process(&sl[..n_signals], os) {
+            Ok(()) => DcStatus::Ok,
+            Err(e) => status_of(&e),
+        }
+    })
+}
+
+/// Forget all history.
+///
+/// # Safety
+/// `f` a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn dc_filter_reset(f: *mut DcFilter) -> DcStatus {
+    guard(|| {
+        if f.is_null() {
+            return DcStatus::NullPointer;
+        }
+        (*f).0.reset();
+        DcStatus::Ok
+    })
+}
+
+/// Number of input signals per channel (0 for NULL).
+///
+/// # Safety
+/// `f` NULL or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn dc_filter_n_inputs(f: *const DcFilter) -> usize {
+    if f.is_null() {
+        0
+    } else {
+        (*f).0.inputs().len()
+    }
+}
+
+/// Number of channels (0 for NULL).
+///
+/// # Safety
+/// `f` NULL or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn dc_filter_channels(f: *const DcFilter) -> usize {
+    if f.is_null() {
+        0
+    } else {
+        (*f).0.channels()
+    }
+}
+
+/// Non-finite input samples replaced by the last finite value (0 for NULL).
+///
+/// # Safety
+/// `f` NULL or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn dc_filter_nonfinite_count(f: *const DcFilter) -> u64 {
+    if f.is_null() {
+        0
+    } else {
+        (*f).0.nonfinite_count()
+    }
+}
+
+/// Write the design as NUL-terminated JSON into `buf` (`len` bytes).
+/// `*needed` (if not NULL) receives the size including the NUL; with a NULL
+/// or too small `buf` the call returns `BufferTooSmall` and writes nothing.
+///
+/// # Safety
+/// `f` a live handle; `buf` NULL or writable for `len` bytes; `needed` NULL or valid.
+#[no_mangle]
+pub unsafe extern "C" fn dc_filter_to_json(
+    f: *const DcFilter,
+    buf: *mut c_char,
+    len: usize,
+    needed: *mut usize,
+) -> DcStatus {
+    guard(|| {
+        if f.is_null() {
+            return DcStatus::NullPointer;
+        }
+        let text = (*f).0.to_json();
+        if !needed.is_null() {
+            *needed = text.len() + 1;
+        }
+        if buf.is_null() || len < text.len() + 1 {
+            return DcStatus::BufferTooSmall;
+        }
+        write_msg(buf, len, &text);
+        DcStatus::Ok
+    })
+}
+
+/// A static description of a status code.
+#[no_mangle]
+pub extern "C" fn dc_status_str(s: DcStatus) -> *const c_char {
+    let msg: &'static [u8] = match s {
+        DcStatus::Ok => b"ok\0",
+        DcStatus::NullPointer => b"a required pointer was NULL\0",
+        DcStatus::Utf8 => b"JSON text is not UTF-8\0",
+        DcStatus::Json => b"JSON text does not parse\0",
+        DcStatus::InvalidParameter => b"invalid design parameter\0",
+        DcStatus::Shape => b"buffer length does not match the filter\0",
+        DcStatus::BufferTooSmall => b"buffer too small\0",
+        DcStatus::Internal => b"internal error\0",
+    };
+    msg.as_ptr() as *const c_char
+}
+
+/// The core's version, a static NUL-terminated string.
+#[no_mangle]
+pub extern "C" fn dc_version() -> *const c_char {
+    concat!(env!("CARGO_PKG_VERSION"), "\0").as_ptr() as *const c_char
+}

@@ -1,0 +1,216 @@
+//! A multi-channel filter built from a JSON design: the object behind the
+//! Python class and the C handle.
+//!
+//! # Buffer layouts
+//! * [`Filter::step`] takes `channels * n_inputs` values, channel-major:
+//!   `x[ch * n_inputs + i]` is input `i` of channel `ch`; it writes one output
+//!   per channel.
+//! * [`Filter::process`] takes one slice per input signal, each of
+//!   `n_samples * channels` values, sample-major: `signal[k * channels + ch]`
+//!   (a C-contiguous `(n_samples, channels)` array); it writes the output in
+//!   the same layout.
+//!
+//! # Non-finite samples
+//! A NaN or infinite input sample is replaced by the last finite value of the
+//! same input on the same channel (0 before the first finite one) before it
+//! enters the filter: a dropped sample is held, as a sample-and-hold would.
+//! The filter's state therefore stays finite, and finite input never yields a
+//! NaN output afterwards. [`Filter::nonfinite_count`] tells how many samples
+//! were replaced.
+
+use serde_json::Value;
+
+use crate::error::{Error, Result};
+use crate::spec;
+use crate::stage::{Inputs, Stage};
+
+/// Most input signals any filter takes (y, dy, ddy, u).
+pub const MAX_INPUTS: usize = 4;
+
+/// Largest channel count a filter accepts.
+pub const MAX_CHANNELS: usize = 1 << 20;
+
+#[derive(Debug, Clone)]
+struct Channel {
+    stage: Stage,
+    held: [f64; MAX_INPUTS],
+}
+
+/// A filter design with one state per channel.
+#[derive(Debug, Clone)]
+pub struct Filter {
+    design: Value,
+    channels: Vec<Channel>,
+    inputs: Inputs,
+    nonfinite: u64,
+}
+
+impl Filter {
+    /// Build from JSON text.
+    pub fn from_json(text: &str, channels: usize) -> Result<Self> {
+        Self::from_value(spec::parse(text)?, channels)
+    }
+
+    /// Build from a parsed design.
+    pub fn from_value(design: Value, channels: usize) -> Result<Self> {
+        if channels == 0 || channels > MAX_CHANNELS {
+            return Err(Error::param("channels", format!("must be in 1..={MAX_CHANNELS}, got {channels}")));
+        }
+        let stage = spec::build(&design)?;
+        let inputs = stage.inputs();
+        debug_assert!(inputs.len() <= MAX_INPUTS);
+        let ch = Channel { stage, held: [0.0; MAX_INPUTS] };
+        let mut design = design;
+        if let Some(obj) = design.as_object_mut() {
+            obj.entry("format_version").or_insert(Value::from(spec::FORMAT_VERSION));
+        }
+        Ok(Filter { design, channels: vec![ch; channels], inputs, nonfinite: 0 })
+    }
+
+    /// The design as JSON text (with `format_version`).
+    pub fn to_json(&self) -> String {
+        self.design.to_string()
+    }
+
+    /// The design's `kind`.
+    pub fn kind(&self) -> &str {
+        self.design.get("kind").and_then(|k| k.as_str()).unwrap_or("")
+    }
+
+    /// Names of the input signals, in order.
+    pub fn inputs(&self) -> Inputs {
+        self.inputs
+    }
+
+    /// Number of independent channels.
+    pub fn channels(&self) -> usize {
+        self.channels.len()
+    }
+
+    /// Non-finite input samples replaced since construction or `reset`.
+    pub fn nonfinite_count(&self) -> u64 {
+        self.nonfinite
+    }
+
+    /// Frames at which spike reduction acted, summed over channels.
+    pub fn spike_count(&self) -> u64 {
+        self.channels.iter().map(|c| c.stage.spikes()).sum()
+    }
+
+    /// Forget all history of every channel.
+    pub fn reset(&mut self) {
+        for c in &mut self.channels {
+            c.stage.reset();
+            c.held = [0.0; MAX_INPUTS];
+        }
+        self.nonfinite = 0;
+    }
+
+    #[inline]
+    fn step_channel(ch: &mut Channel, nonfinite: &mut u64, x: impl Iterator<Item = f64>) -> f64 {
+        let mut buf = [0.0; MAX_INPUTS];
+        let mut n = 0;
+        for (i, v) in x.enumerate() {
+            if v.is_finite() {
+                ch.held[i] = v;
+            } else {
+                *nonfinite += 1;
+            }
+            buf[i] = ch.held[i];
+            n = i + 1;
+        }
+        ch.stage.step(&buf[..n])
+    }
+
+    /// One frame for every channel (layout in the module docs).
+    pub fn step(&mut self, x: &[f64], out: &mut [f64]) -> Result<()> {
+        let ni = self.inputs.len();
+        let nc = self.channels.len();
+        if x.len() != ni * nc {
+            return Err(Error::Shape(format!(
+                "step needs {ni} input(s) {:?} x {nc} channel(s) = {} values, got {}",
+                self.inputs,
+                ni * nc,
+                x.len()
+            )));
+        }
+        if out.len() != nc {
+            return Err(Error::Shape(format!("step writes {nc} output(s), buffer holds {}", out.len())));
+        }
+        for (c, (ch, o)) in self.channels.iter_mut().zip(out.iter_mut()).enumerate() {
+            *o = Self::step_channel(ch, &mut self.nonfinite, x[c * ni..(c + 1) * ni].iter().copied());
+        }
+        Ok(())
+    }
+
+    /// Many frames (layout in the module docs).
+    pub fn process(&mut self, signals: &[&[f64]], out: &mut [f64]) -> Result<()> {
+        let ni = self.inputs.len();
+        let nc = self.channels.len();
+        if signals.len() != ni {
+            return Err(Error::Shape(format!("process needs {ni} signal(s) {:?}, got {}", self.inputs, signals.len())));
+        }
+        let len = out.len();
+        if len % nc != 0 {
+            return Err(Error::Shape(format!("output length {len} is not a multiple of {nc} channel(s)")));
+        }
+        for (i, s) in signals.iter().enumerate() {
+            if s.len() != len {
+                return Err(Error::Shape(format!(
+                    "signal '{}' has {} values, the output {len}",
+                    self.inputs[i],
+                    s.len()
+                )));
+            }
+        }
+        let n = len / nc;
+        for k in 0..n {
+            for (c, ch) in self.channels.iter_mut().enumerate() {
+                let idx = k * nc + c;
+                out[idx] = Self::step_channel(ch, &mut self.nonfinite, signals.iter().map(|s| s[idx]));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn channels_are_independent_and_layouts_agree() {
+        let design = r#"{"kind":"mcfarland","b":[2.9979,-5.5197,2.7219]}"#;
+        let mut two = Filter::from_json(design, 2).unwrap();
+        let mut one = Filter::from_json(design, 1).unwrap();
+        let n = 50;
+        let y: Vec<f64> = (0..2 * n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let v: Vec<f64> = (0..2 * n).map(|i| (i as f64 * 0.21).cos()).collect();
+        let mut out2 = vec![0.0; 2 * n];
+        two.process(&[&y, &v], &mut out2).unwrap();
+        // Channel 1 alone, stepped.
+        for k in 0..n {
+            let mut o = [0.0];
+            one.step(&[y[2 * k + 1], v[2 * k + 1]], &mut o).unwrap();
+            assert!((o[0] - out2[2 * k + 1]).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn nonfinite_is_held_and_counted() {
+        let mut f = Filter::from_json(r#"{"kind":"delay_line","frames":1}"#, 1).unwrap();
+        let x = [1.0, f64::NAN, 3.0, f64::INFINITY];
+        let mut out = [0.0; 4];
+        f.process(&[&x], &mut out).unwrap();
+        assert_eq!(out, [1.0, 1.0, 1.0, 3.0]);
+        assert_eq!(f.nonfinite_count(), 2);
+    }
+
+    #[test]
+    fn shape_errors() {
+        let mut f = Filter::from_json(r#"{"kind":"extrapolator","delay_s":0.1}"#, 1).unwrap();
+        let mut o = [0.0];
+        assert!(matches!(f.step(&[1.0], &mut o), Err(Error::Shape(_))));
+        assert!(Filter::from_json(r#"{"kind":"extrapolator","delay_s":0.1}"#, 0).is_err());
+    }
+}

@@ -1,0 +1,26 @@
+//! Runtime core of **delaycomp**: per-frame, allocation-free transport-delay
+//! compensators for human-in-the-loop simulators (NASA/CR-2007-215095).
+//!
+//! Each filter is designed elsewhere (the Python package, or by hand) and
+//! described by a JSON design ([`spec`]); [`filter::Filter`] runs it on any
+//! number of independent channels. The same object is exposed to C
+//! ([`ffi`], header `include/delaycomp.h`) and to Python (`delaycomp._core`).
+//!
+//! Equation numbers refer to the report.
+
+pub mod delay;
+pub mod error;
+pub mod ffi;
+pub mod filter;
+pub mod iir;
+pub mod spec;
+pub mod spike;
+pub mod stage;
+pub mod velocity;
+
+#[cfg(feature = "python")]
+#[allow(unsafe_code)]
+mod python;
+
+pub use error::{Error, Result};
+pub use filter::Filter;

@@ -1,0 +1,147 @@
+//! PyO3 bindings: the native module `delaycomp._core`. The Python package wraps
+//! [`PyFilter`] in friendlier per-kind classes (`delaycomp.filters`).
+
+use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArray1, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use crate::filter::Filter;
+
+fn to_py(e: crate::Error) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// A runtime filter built from a JSON design, on `channels` independent channels.
+#[pyclass(name = "Filter", module = "delaycomp._core")]
+struct PyFilter {
+    inner: Filter,
+}
+
+#[pymethods]
+impl PyFilter {
+    #[new]
+    #[pyo3(signature = (design, channels = 1))]
+    fn new(design: &str, channels: usize) -> PyResult<Self> {
+        Ok(PyFilter { inner: Filter::from_json(design, channels).map_err(to_py)? })
+    }
+
+    /// One frame. `x` holds channels * n_inputs float64 values, channel-major.
+    /// Returns the `channels` outputs.
+    fn step<'py>(&mut self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let mut out = vec![0.0; self.inner.channels()];
+        let xs = x.as_slice()?;
+        self.inner.step(xs, &mut out).map_err(to_py)?;
+        Ok(out.into_pyarray(py).reshape(vec![self.inner.channels()])?)
+    }
+
+    /// One frame of a single-channel filter from a list of floats: the cheap
+    /// path for a per-sample Python loop.
+    fn step_scalar(&mut self, x: Vec<f64>) -> PyResult<f64> {
+        let mut out = [0.0];
+        self.inner.step(&x, &mut out).map_err(to_py)?;
+        Ok(out[0])
+    }
+
+    /// Many frames. `signals` is one C-contiguous float64 array per input,
+    /// each of shape (n,) for one channel or (n, channels). Returns the output
+    /// in the shape of the first signal.
+    fn process<'py>(
+        &mut self,
+        py: Python<'py>,
+        signals: Vec<PyReadonlyArrayDyn<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let ni = self.inner.inputs().len();
+        if signals.len() != ni {
+            return Err(PyValueError::new_err(format!(
+                "process needs {ni} signal(s) {:?}, got {}",
+                self.inner.inputs(),
+                signals.len()
+            )));
+        }
+        let shape: Vec<usize> = signals[0].shape().to_vec();
+        let mut slices: Vec<&[f64]> = Vec::with_capacity(ni);
+        for (i, s) in signals.iter().enumerate() {
+            if s.shape() != shape.as_slice() {
+                return Err(PyValueError::new_err(format!(
+                    "signal '{}' has shape {:?}, signal '{}' {:?}",
+                    self.inner.inputs()[i],
+                    s.shape(),
+                    self.inner.inputs()[0],
+                    shape
+                )));
+            }
+            slices.push(s.as_slice()?);
+        }
+        let nc = self.inner.channels();
+        match shape.len() {
+            1 if nc == 1 => {}
+            2 if shape[1] == nc => {}
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "signals of shape {shape:?} do not fit a filter of {nc} channel(s): use (n,) for one channel or (n, {nc})"
+                )))
+            }
+        }
+        let total: usize = shape.iter().product();
+        let inner = &mut self.inner;
+        let out = py.allow_threads(|| {
+            let mut out = vec![0.0; total];
+            inner.process(&slices, &mut out).map(|_| out)
+        });
+        let out = out.map_err(to_py)?;
+        Ok(out.into_pyarray(py).reshape(shape)?)
+    }
+
+    /// Forget all history.
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// The design as JSON text.
+    fn to_json(&self) -> String {
+        self.inner.to_json()
+    }
+
+    /// The design's kind.
+    #[getter]
+    fn kind(&self) -> String {
+        self.inner.kind().to_string()
+    }
+
+    /// Names of the input signals, in order.
+    #[getter]
+    fn inputs(&self) -> Vec<&'static str> {
+        self.inner.inputs().to_vec()
+    }
+
+    /// Number of channels.
+    #[getter]
+    fn channels(&self) -> usize {
+        self.inner.channels()
+    }
+
+    /// Non-finite input samples replaced by the last finite value.
+    #[getter]
+    fn nonfinite_count(&self) -> u64 {
+        self.inner.nonfinite_count()
+    }
+
+    /// Frames at which spike reduction acted, over all channels.
+    #[getter]
+    fn spike_count(&self) -> u64 {
+        self.inner.spike_count()
+    }
+
+    fn __repr__(&self) -> String {
+        format!("_core.Filter({}, channels={})", self.inner.to_json(), self.inner.channels())
+    }
+}
+
+/// Native runtime core of delaycomp.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyFilter>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("FORMAT_VERSION", crate::spec::FORMAT_VERSION)?;
+    Ok(())
+}

@@ -1,0 +1,98 @@
+//! Predictors that integrate a short velocity history: the extrapolator of
+//! Eq. (3.17) and the McFarland predictor of Eqs. (3.10)-(3.11).
+//!
+//! ```text
+//! y_p(k) = y(k) + b0 v(k) + b1 v(k-1) + ... + b_{m-1} v(k-m+1)
+//! ```
+//!
+//! The extrapolator is the case m = 1, b0 = t_d.
+
+use crate::error::{Error, Result};
+
+/// Longest velocity history a [`VelocityFir`] holds.
+pub const MAX_TAPS: usize = 16;
+
+/// Fixed-coefficient velocity-history predictor.
+#[derive(Debug, Clone)]
+pub struct VelocityFir {
+    b: [f64; MAX_TAPS],
+    v: [f64; MAX_TAPS],
+    taps: usize,
+    primed: bool,
+}
+
+impl VelocityFir {
+    /// `b[i]` multiplies v(k-i), in seconds (v in units/s, y in units).
+    pub fn new(b: &[f64]) -> Result<Self> {
+        if b.is_empty() || b.len() > MAX_TAPS {
+            return Err(Error::param("b", format!("needs 1..={MAX_TAPS} coefficients, got {}", b.len())));
+        }
+        if let Some(x) = b.iter().find(|x| !x.is_finite()) {
+            return Err(Error::param("b", format!("coefficient {x} is not finite")));
+        }
+        let mut bb = [0.0; MAX_TAPS];
+        bb[..b.len()].copy_from_slice(b);
+        Ok(VelocityFir { b: bb, v: [0.0; MAX_TAPS], taps: b.len(), primed: false })
+    }
+
+    /// The extrapolator of Eq. (3.17), `y_p = y + t_d v`.
+    pub fn extrapolator(delay_s: f64) -> Result<Self> {
+        if !delay_s.is_finite() || delay_s <= 0.0 {
+            return Err(Error::param("delay_s", format!("must be finite and > 0, got {delay_s}")));
+        }
+        Self::new(&[delay_s])
+    }
+
+    /// One sample of y and v. The velocity history is primed with the first v.
+    #[inline]
+    pub fn step(&mut self, y: f64, v: f64) -> f64 {
+        let m = self.taps;
+        if !self.primed {
+            self.v[..m].fill(v);
+            self.primed = true;
+        }
+        // Shift the history; m is tiny (3 in the report), so a shift beats a ring.
+        for i in (1..m).rev() {
+            self.v[i] = self.v[i - 1];
+        }
+        self.v[0] = v;
+        let mut acc = 0.0;
+        for i in 0..m {
+            acc += self.b[i] * self.v[i];
+        }
+        y + acc
+    }
+
+    /// Forget the history.
+    pub fn reset(&mut self) {
+        self.v = [0.0; MAX_TAPS];
+        self.primed = false;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mcfarland_difference_equation() {
+        let b = [2.9979, -5.5197, 2.7219];
+        let mut f = VelocityFir::new(&b).unwrap();
+        let v = [0.1, 0.1015, 0.1029, 0.0877, 0.0754];
+        let mut hist = [v[0]; 3];
+        for (k, &vk) in v.iter().enumerate() {
+            hist = [vk, hist[0], hist[1]];
+            let y = 0.01 * k as f64;
+            let expect = y + b[0] * hist[0] + b[1] * hist[1] + b[2] * hist[2];
+            assert!((f.step(y, vk) - expect).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn extrapolator_rejects_bad_delay() {
+        assert!(VelocityFir::extrapolator(0.0).is_err());
+        assert!(VelocityFir::extrapolator(f64::NAN).is_err());
+        let mut e = VelocityFir::extrapolator(0.2).unwrap();
+        assert!((e.step(1.0, 2.0) - 1.4).abs() < 1e-15);
+    }
+}

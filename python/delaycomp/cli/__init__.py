@@ -1,0 +1,49 @@
+"""The ``delaycomp`` command line.
+
+Each subcommand lives in its own module of this package with a
+``register(subparsers)`` function that adds its parser and sets
+``func=handler`` on it; a handler takes the parsed ``args`` and returns the
+exit code (0) or raises :class:`delaycomp.cli._common.UsageError` /
+:class:`delaycomp.errors.DelaycompError` for user errors (exit 2, one line on
+stderr, no traceback).
+"""
+
+import argparse
+import importlib
+import sys
+
+from ._common import run_handler
+
+__all__ = ["main", "build_parser"]
+
+#: Subcommand modules, in ``--help`` order.
+COMMANDS = ["design", "delay", "coefficients", "evaluate", "loop", "simulate", "experiment", "demo"]
+
+
+def build_parser():
+    """The top-level argument parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(
+        prog="delaycomp",
+        description="Transport-delay compensation for human-in-the-loop simulators "
+        "(NASA/CR-2007-215095). Exit status: 0 success, 1 failure, 2 usage or input error.",
+    )
+    from .. import __version__
+
+    parser.add_argument("--version", action="version", version=f"delaycomp {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMANDS:
+        mod = importlib.import_module(f"{__name__}.{name}")
+        mod.register(sub)
+    return parser
+
+
+def main(argv=None):
+    """Entry point of the ``delaycomp`` script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    return run_handler(parser, args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,83 @@
+"""Shared CLI plumbing: error handling, JSON output, argument types."""
+
+import json
+import math
+import sys
+
+import numpy as np
+
+from ..errors import DelaycompError
+
+__all__ = ["UsageError", "run_handler", "print_json", "float_arg", "positive_float", "int_list", "float_list"]
+
+
+class UsageError(Exception):
+    """A user error on the command line: exit 2 with one line on stderr."""
+
+
+def run_handler(parser, args):
+    """Run ``args.func(args)``; map user errors to exit 2 and one stderr line."""
+    try:
+        rc = args.func(args)
+    except (UsageError, DelaycompError, FileNotFoundError, IsADirectoryError, PermissionError) as e:
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        print(f"delaycomp {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"delaycomp {args.command}: interrupted", file=sys.stderr)
+        return 1
+    return 0 if rc is None else int(rc)
+
+
+def _default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.bool_,)):
+        return bool(o)
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+
+
+def print_json(obj):
+    """Print ``obj`` as one JSON document on stdout (numpy types converted)."""
+    print(json.dumps(obj, default=_default, indent=2))
+
+
+def float_arg(text):
+    """argparse type: a finite float."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise UsageErrorArg(f"not a number: {text!r}") from None
+    if not math.isfinite(x):
+        raise UsageErrorArg(f"not finite: {text!r}")
+    return x
+
+
+def positive_float(text):
+    """argparse type: a finite float > 0."""
+    x = float_arg(text)
+    if x <= 0:
+        raise UsageErrorArg(f"must be > 0: {text!r}")
+    return x
+
+
+def float_list(text):
+    """argparse type: comma-separated finite floats."""
+    return [float_arg(t) for t in text.split(",") if t.strip()]
+
+
+def int_list(text):
+    """argparse type: comma-separated integers."""
+    try:
+        return [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise UsageErrorArg(f"not a comma-separated list of integers: {text!r}") from None
+
+
+import argparse as _argparse  # noqa: E402
+
+UsageErrorArg = _argparse.ArgumentTypeError

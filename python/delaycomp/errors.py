@@ -1,0 +1,16 @@
+"""Exceptions of delaycomp: subclasses of the built-in errors, so ``except
+ValueError`` keeps working."""
+
+__all__ = ["DelaycompError", "DesignError", "DataError"]
+
+
+class DelaycompError(Exception):
+    """Base class of every error raised on purpose by delaycomp."""
+
+
+class DesignError(DelaycompError, ValueError):
+    """A design parameter is out of its domain; the message names it."""
+
+
+class DataError(DelaycompError, ValueError):
+    """A recorded run or file is malformed; the message names file and line."""

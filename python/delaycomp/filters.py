@@ -1,0 +1,340 @@
+"""Runtime filters: thin Python classes over the Rust core.
+
+Every filter has a per-sample :meth:`Filter.step`, a batch :meth:`Filter.process`
+over 1-D arrays (one channel) or 2-D ``(n_samples, channels)`` arrays, and
+:meth:`Filter.reset`. Its design serializes to JSON (:meth:`Filter.to_json`),
+and the same JSON loads in C with ``dc_filter_new``.
+
+Non-finite samples: a NaN or infinite input sample is replaced by the last finite
+value of that input on that channel (0 before the first), so the state stays
+finite and finite input never yields NaN afterwards; :attr:`Filter.nonfinite_count`
+counts the replacements.
+
+Start-up: every filter primes its history with the first sample, as if the
+input had been constant before it (no start-up transient from a non-zero state).
+"""
+
+import json
+import os
+
+import numpy as np
+
+from . import _core
+from .errors import DesignError
+
+__all__ = [
+    "Filter",
+    "DelayLine",
+    "FractionalDelay",
+    "PadeDelay",
+    "LeadLag",
+    "Extrapolator",
+    "McFarland",
+    "SpikeReduction",
+    "load_filter",
+    "register_kind",
+]
+
+_KINDS = {}
+
+
+def register_kind(kind):
+    """Class decorator: make :func:`load_filter` build ``cls`` for ``kind``."""
+
+    def deco(cls):
+        cls.kind = kind
+        _KINDS[kind] = cls
+        return cls
+
+    return deco
+
+
+class Filter:
+    """A runtime filter from a JSON-able design ``dict``.
+
+    Parameters
+    ----------
+    design : dict
+        The design, with at least ``kind`` (see ``core/src/spec.rs``).
+    channels : int, optional
+        Number of independent channels (default 1), each with its own state.
+    """
+
+    kind = None
+
+    def __init__(self, design, channels=1):
+        design = dict(design)
+        if self.kind is not None:
+            design.setdefault("kind", self.kind)
+        design.setdefault("format_version", int(_core.FORMAT_VERSION))
+        try:
+            self._core = _core.Filter(json.dumps(design), int(channels))
+        except ValueError as e:
+            raise DesignError(str(e)) from None
+        self._design = design
+
+    @classmethod
+    def _from_design(cls, design, channels=1):
+        obj = cls.__new__(cls)
+        Filter.__init__(obj, design, channels)
+        return obj
+
+    # -- introspection -------------------------------------------------
+    @property
+    def design(self):
+        """The design as a ``dict`` (a copy)."""
+        return dict(self._design)
+
+    @property
+    def inputs(self):
+        """Names of the input signals, in the order ``step`` takes them."""
+        return tuple(self._core.inputs)
+
+    @property
+    def channels(self):
+        """Number of independent channels."""
+        return self._core.channels
+
+    @property
+    def nonfinite_count(self):
+        """Non-finite input samples replaced since construction or reset."""
+        return self._core.nonfinite_count
+
+    def to_json(self):
+        """The design as JSON text, loadable by :func:`load_filter` and by C."""
+        return self._core.to_json()
+
+    def __repr__(self):
+        params = {k: v for k, v in self._design.items() if k not in ("kind", "format_version")}
+        return f"{type(self).__name__}({params}, channels={self.channels})"
+
+    # -- running -------------------------------------------------------
+    def _signals(self, args, kwargs, what):
+        names = self.inputs
+        if len(args) > len(names):
+            raise TypeError(f"{what} takes {len(names)} signal(s) {names}, got {len(args)}")
+        values = dict(zip(names, args))
+        for k, v in kwargs.items():
+            if k not in names:
+                raise TypeError(f"{what} got an unexpected signal {k!r}; this filter takes {names}")
+            if k in values:
+                raise TypeError(f"{what} got signal {k!r} twice")
+            values[k] = v
+        missing = [n for n in names if n not in values]
+        if missing:
+            raise TypeError(f"{what} is missing signal(s) {missing}; this filter takes {names}")
+        return [values[n] for n in names]
+
+    def step(self, *signals, **named):
+        """Advance one frame.
+
+        Parameters
+        ----------
+        *signals, **named : float or array_like
+            One value per input (see :attr:`inputs`), or for a multi-channel
+            filter one array of ``channels`` values per input.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The output (one float, or ``channels`` values).
+        """
+        sig = self._signals(signals, named, "step")
+        if self.channels == 1 and all(np.ndim(s) == 0 for s in sig):
+            return self._core.step_scalar([float(s) for s in sig])
+        x = np.ascontiguousarray(np.stack([np.asarray(s, dtype=float).reshape(-1) for s in sig], axis=1)).ravel()
+        try:
+            return self._core.step(x)
+        except ValueError as e:
+            raise DesignError(str(e)) from None
+
+    def process(self, *signals, **named):
+        """Run a whole record through the filter, continuing from its state.
+
+        Parameters
+        ----------
+        *signals, **named : array_like
+            One array per input, of shape ``(n,)`` (one channel) or
+            ``(n, channels)``.
+
+        Returns
+        -------
+        numpy.ndarray
+            The output, in the shape of the inputs.
+        """
+        sig = self._signals(signals, named, "process")
+        arrays = [np.ascontiguousarray(s, dtype=np.float64) for s in sig]
+        try:
+            return self._core.process(arrays)
+        except ValueError as e:
+            raise ValueError(str(e)) from None
+
+    def reset(self):
+        """Forget all history; the next sample primes the state again."""
+        self._core.reset()
+
+
+@register_kind("delay_line")
+class DelayLine(Filter):
+    """Integer-frame delay ``y(k) = x(k - n)``, Eq. (2.5).
+
+    Parameters
+    ----------
+    frames : int
+        The delay n in frames (>= 0).
+    channels : int, optional
+    """
+
+    def __init__(self, frames, channels=1):
+        if isinstance(frames, bool) or int(frames) != frames or frames < 0:
+            raise DesignError(f"frames must be a whole number >= 0, got {frames!r}")
+        super().__init__({"frames": int(frames)}, channels)
+
+
+@register_kind("fractional_delay")
+class FractionalDelay(Filter):
+    """Fractional delay by linear interpolation between the two nearest frames:
+    ``y(k) = (1 - f) x(k - n) + f x(k - n - 1)`` for ``delay_frames = n + f``.
+
+    For the discrete Pade form of Eqs. (2.7)-(2.8) use :class:`PadeDelay`.
+    """
+
+    def __init__(self, delay_frames, channels=1):
+        super().__init__({"delay_frames": float(delay_frames), "method": "linear"}, channels)
+
+
+@register_kind("pade_delay")
+class PadeDelay(Filter):
+    """Fractional delay by the discrete 2nd-order Pade form, Eqs. (2.7)-(2.8)
+    (coefficients as corrected in :func:`delaycomp.delay.discrete_pade`).
+
+    Parameters
+    ----------
+    delay_s : float
+        Delay in seconds (> 0).
+    frame_s : float
+        Frame time T in seconds (> 0).
+    """
+
+    def __init__(self, delay_s, frame_s, channels=1):
+        from .delay import discrete_pade
+
+        b, a = discrete_pade(delay_s, frame_s)
+        super().__init__(
+            {"b": b.tolist(), "a": a.tolist(), "delay_s": float(delay_s), "frame_s": float(frame_s)}, channels
+        )
+
+
+@register_kind("leadlag")
+class LeadLag(Filter):
+    """Discrete lead/lag ``Y_p/Y = g (z + c_n)/(z + c_d)``, Eqs. (3.8)-(3.9),
+    from the continuous ``k (tau_n s + 1)/(tau_d s + 1)`` of Eq. (3.2).
+
+    Parameters
+    ----------
+    tau_n, tau_d : float
+        Numerator and denominator time constants in seconds.
+    frame_s : float
+        Frame time T in seconds.
+    k : float, optional
+        Gain (default 1).
+    method : {'tustin', 'matched'}
+        Discretization: Tustin (bilinear) or matched pole-zero (DC gain kept).
+    """
+
+    def __init__(self, tau_n, tau_d, frame_s, k=1.0, method="tustin", channels=1):
+        from .leadlag import discretize_leadlag
+
+        b, a = discretize_leadlag(tau_n, tau_d, frame_s, k=k, method=method)
+        super().__init__(
+            {
+                "b": b.tolist(),
+                "a": a.tolist(),
+                "tau_n": float(tau_n),
+                "tau_d": float(tau_d),
+                "k": float(k),
+                "frame_s": float(frame_s),
+                "method": method,
+            },
+            channels,
+        )
+
+
+@register_kind("extrapolator")
+class Extrapolator(Filter):
+    """Extrapolator ``y_p(k) = y(k) + t_d v(k)``, Eq. (3.17). Inputs ``y, dy``."""
+
+    def __init__(self, delay_s, channels=1):
+        super().__init__({"delay_s": float(delay_s)}, channels)
+
+
+@register_kind("mcfarland")
+class McFarland(Filter):
+    """McFarland predictor ``y_p(k) = y(k) + b0 v(k) + b1 v(k-1) + b2 v(k-2)``,
+    Eq. (3.11) (any number of taps up to 16). Inputs ``y, dy``.
+
+    Use :meth:`sinusoidal` for McFarland's own tuning, Eqs. (3.14)-(3.16).
+    """
+
+    def __init__(self, b, channels=1, **info):
+        super().__init__({"b": [float(x) for x in b], **info}, channels)
+
+    @classmethod
+    def sinusoidal(cls, delay_s, frame_s, w0_rad_s=6 * np.pi, channels=1):
+        """McFarland tuned by Eqs. (3.14)-(3.16); see :func:`delaycomp.mcfarland.sinusoidal_tuning`."""
+        from .mcfarland import sinusoidal_tuning
+
+        d = sinusoidal_tuning(delay_s, frame_s, w0_rad_s)
+        return cls(d.b, channels=channels, delay_s=d.delay_s, frame_s=d.frame_s, w0=d.w0_rad_s)
+
+    @property
+    def b(self):
+        """The velocity coefficients in seconds."""
+        return np.array(self._design["b"])
+
+
+@register_kind("spike_reduction")
+class SpikeReduction(Filter):
+    """Spike reduction of Sec. 4.1, Eqs. (4.1)-(4.2), after any predictor.
+
+    Parameters
+    ----------
+    inner : Filter or dict
+        The predictor whose output is limited (its first input must be ``y``).
+    mu : float, optional
+        Threshold of Eq. (4.1), default 2.5 (the report's value up to 200 ms).
+    """
+
+    def __init__(self, inner, mu=2.5, channels=1):
+        inner_design = inner.design if isinstance(inner, Filter) else dict(inner)
+        super().__init__({"inner": inner_design, "mu": float(mu)}, channels)
+
+    @property
+    def spike_count(self):
+        """Frames at which Eq. (4.2) acted, over all channels."""
+        return self._core.spike_count
+
+
+def load_filter(source, channels=1):
+    """Build a filter from a design: a ``dict``, JSON text or a path to a JSON file.
+
+    Returns an instance of the class registered for the design's ``kind``
+    (e.g. :class:`McFarland`), or a plain :class:`Filter`.
+    """
+    if isinstance(source, dict):
+        design = source
+    else:
+        text = str(source)
+        where = "JSON text"
+        if not text.lstrip().startswith("{") and os.path.exists(text):
+            where = text
+            with open(text, encoding="utf-8") as fh:
+                text = fh.read()
+        try:
+            design = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise DesignError(f"{where}: line {e.lineno}, column {e.colno}: {e.msg}") from None
+    if not isinstance(design, dict):
+        raise DesignError("design must be a JSON object")
+    cls = _KINDS.get(design.get("kind"), Filter)
+    return cls._from_design(design, channels)
