@@ -33,6 +33,9 @@ __all__ = [
     "SpikeReduction",
     "load_filter",
     "register_kind",
+    "AdaptivePredictor",
+    "StateSpaceCoefficients",
+    "StateSpaceFull",
 ]
 
 _KINDS = {}
@@ -47,6 +50,18 @@ def register_kind(kind):
         return cls
 
     return deco
+
+
+def _check_finite(obj, path=""):
+    # JSON has no NaN/inf: name the offending key instead of a parse error.
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _check_finite(v, f"{path}.{k}" if path else str(k))
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            _check_finite(v, f"{path}[{i}]")
+    elif isinstance(obj, float) and not np.isfinite(obj):
+        raise DesignError(f"parameter '{path}': must be finite, got {obj}")
 
 
 class Filter:
@@ -67,6 +82,7 @@ class Filter:
         if self.kind is not None:
             design.setdefault("kind", self.kind)
         design.setdefault("format_version", int(_core.FORMAT_VERSION))
+        _check_finite(design)
         try:
             self._core = _core.Filter(json.dumps(design), int(channels))
         except ValueError as e:
@@ -338,3 +354,215 @@ def load_filter(source, channels=1):
         raise DesignError("design must be a JSON object")
     cls = _KINDS.get(design.get("kind"), Filter)
     return cls._from_design(design, channels)
+
+
+# ---------------------------------------------------------------------------
+# Adaptive and state-space predictors (Sec. 4.4 and 4.5).
+
+_ADAPTIVE_ALGORITHMS = ("rls", "rls_forgetting", "kaczmarz", "sa", "sa_forgetting", "lms", "robbins_monro")
+
+
+@register_kind("adaptive")
+class AdaptivePredictor(Filter):
+    """Adaptive velocity-history predictor of Sec. 4.4, Eqs. (4.14)-(4.28).
+
+    ``y_p(k) = y(k) + sum_{i<m} theta_i(k) v(k-i)``, with theta updated every
+    frame. Learning is causal (correction of Eqs. (4.10) and (4.16), see
+    NOTES.md): the error ``y(k) - y(k-n) - j(k-n)^T theta`` pairs the
+    displacement over the last n frames with the velocities known n frames
+    ago, ``j(k-n) = [v(k-n), ..., v(k-n-m+1)]``; the prediction applies the
+    updated theta to the current ``j(k)``. Inputs ``y, dy``.
+
+    Parameters
+    ----------
+    algorithm : str
+        ``'rls'`` (Eqs. (4.14)-(4.16), (4.15) corrected to ``[1 + j^T P j]^-1``),
+        ``'rls_forgetting'`` (4.20)-(4.21), ``'kaczmarz'`` (4.22),
+        ``'sa'`` (4.23, scalar ``1/P(k) = 1/P(k-1) + j^T j``),
+        ``'sa_forgetting'`` (4.27), ``'lms'`` (4.24) or ``'robbins_monro'``
+        (4.28, ``eps_k = gain_a / (k + gain_b)^gain_c``). Hyphens are accepted.
+    delay_frames : int
+        The prediction horizon n in frames (>= 1), t_d = n T.
+    taps : int, optional
+        Number m of velocity taps (1..16, default 3 as in the report).
+    channels : int, optional
+    **options
+        ``lambda`` (0.99), ``delta`` (1e-3: P(0) = I/delta), ``p_max``
+        (covariance cap: m/delta on trace P for RLS, 1/delta on P for SA),
+        ``mu`` (LMS gain, 0.05), ``relaxation`` (1) and ``regularizer``
+        (1e-9) for Kaczmarz, ``gain_a``/``gain_b``/``gain_c`` (1, 1, 1) for
+        Robbins-Monro, and for all: ``theta_max`` (100 s),
+        ``min_excitation`` (0), ``init`` (``'p0'``: theta = 0, P = I/delta;
+        or ``'batch'``: least squares at the first well-conditioned k0),
+        ``batch_rcond`` (1e-6). An option that does not apply to the
+        algorithm raises :class:`~delaycomp.errors.DesignError` naming it.
+        The safeguards (excitation gate, covariance cap, exact symmetry,
+        positive-definiteness reset, gain cap ``min(gain, 1/j^T j)``, theta
+        bound) are documented in ``core/src/adaptive.rs`` and
+        ``docs/adaptive.md``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(3000) / 60
+    >>> f = AdaptivePredictor("sa", delay_frames=12)
+    >>> yp, hist = f.process(np.sin(t), np.cos(t), history=True)
+    >>> hist.shape
+    (3000, 3)
+    """
+
+    def __init__(self, algorithm, delay_frames, taps=3, channels=1, **options):
+        alg = str(algorithm).replace("-", "_")
+        if alg not in _ADAPTIVE_ALGORITHMS:
+            raise DesignError(f"algorithm must be one of {list(_ADAPTIVE_ALGORITHMS)}, got {algorithm!r}")
+        if isinstance(delay_frames, bool) or not float(delay_frames).is_integer() or delay_frames < 1:
+            raise DesignError(f"delay_frames must be a whole number >= 1, got {delay_frames!r}")
+        if isinstance(taps, bool) or not float(taps).is_integer():
+            raise DesignError(f"taps must be a whole number in 1..16, got {taps!r}")
+        opts = {}
+        for k, v in options.items():
+            opts[k] = v if k == "init" else (float(v) if isinstance(v, (int, float, np.floating, np.integer)) else v)
+        super().__init__(
+            {"algorithm": alg, "delay_frames": int(delay_frames), "taps": int(taps), "options": opts}, channels
+        )
+
+    @property
+    def algorithm(self):
+        """The update rule's name."""
+        return self._design["algorithm"].replace("-", "_")
+
+    @property
+    def taps(self):
+        """Number of velocity taps m."""
+        return int(self._design.get("taps", 3))
+
+    def coefficients(self, channel=0):
+        """Current theta of ``channel`` (``theta[i]`` multiplies v(k-i), seconds)."""
+        return np.array(self._core.coefficients(int(channel)))
+
+    @property
+    def theta(self):
+        """Current coefficients: shape ``(taps,)`` for one channel, else ``(channels, taps)``."""
+        if self.channels == 1:
+            return self.coefficients(0)
+        return np.array([self._core.coefficients(c) for c in range(self.channels)])
+
+    def covariance(self, channel=0):
+        """Covariance P of ``channel``: ``(m, m)`` for RLS, ``(1, 1)`` for SA
+        (the scalar P), ``None`` for the algorithms without P."""
+        p = np.array(self._core.covariance(int(channel)))
+        if p.size == 0:
+            return None
+        m = int(round(np.sqrt(p.size)))
+        return p.reshape(m, m)
+
+    def process(self, *signals, history=False, **named):
+        """Run a record; with ``history=True`` also return theta after every frame.
+
+        Returns
+        -------
+        numpy.ndarray or (numpy.ndarray, numpy.ndarray)
+            ``y_p`` in the shape of the inputs; with ``history=True`` also the
+            coefficient history of shape ``(n, taps)`` (one channel) or
+            ``(n, channels, taps)``: row k is the theta that produced ``y_p[k]``.
+        """
+        if not history:
+            return super().process(*signals, **named)
+        sig = self._signals(signals, named, "process")
+        arrays = [np.ascontiguousarray(s, dtype=np.float64) for s in sig]
+        try:
+            return self._core.process_history(arrays)
+        except ValueError as e:
+            raise ValueError(str(e)) from None
+
+
+class _StateSpaceBase(Filter):
+    @staticmethod
+    def _integral_keys(frame_s, integral_u_weight, integral_y_weight, integral_init):
+        from . import _validate
+
+        return {
+            "frame_s": _validate.positive("frame_s", frame_s),
+            "integral_u_weight": _validate.finite("integral_u_weight", integral_u_weight),
+            "integral_y_weight": _validate.finite("integral_y_weight", integral_y_weight),
+            "integral_init": _validate.finite("integral_init", integral_init),
+        }
+
+
+@register_kind("state_space_coeff")
+class StateSpaceCoefficients(_StateSpaceBase):
+    """Five-coefficient reference-model predictor, Eqs. (4.42), (4.43), (4.57):
+    ``y_p = c0 y + c1 y' + c2 y'' + c3 u + c4 I``. Inputs ``y, dy, ddy, u``.
+
+    ``I`` is the trapezoidal integral over frames of
+    ``integral_u_weight * u + integral_y_weight * y``, starting at
+    ``integral_init`` at the first sample. For the report's
+    ``x4 = b0 integral(u)`` (Eq. (4.33)) use weights (1, 0) with
+    ``c4 = phi_14 b0``; for the exact observable form ``x4 = integral(b0 u -
+    a0 y)`` (NOTES.md) use ``c4 = phi_14`` and weights (b0, -a0).
+
+    Parameters
+    ----------
+    c : sequence of 5 floats
+        c0..c4 (design: :mod:`delaycomp.statespace`).
+    frame_s : float
+        Frame time T in seconds (> 0).
+    integral_u_weight, integral_y_weight, integral_init : float, optional
+        Defaults 1, 0, 0.
+    """
+
+    def __init__(self, c, frame_s, integral_u_weight=1.0, integral_y_weight=0.0, integral_init=0.0, channels=1, **info):
+        from . import _validate
+
+        c = _validate.array1d("c", c, length=5)
+        design = {"c": c.tolist(), **self._integral_keys(frame_s, integral_u_weight, integral_y_weight, integral_init)}
+        super().__init__({**info, **design}, channels)
+
+    @property
+    def c(self):
+        """The coefficients c0..c4."""
+        return np.array(self._design["c"])
+
+
+@register_kind("state_space")
+class StateSpaceFull(_StateSpaceBase):
+    """Full n-state reference-model predictor, Eq. (4.41) with the state formed
+    by Eqs. (4.33)/(4.40): ``x = M r``, ``x_p = Phi x + (Psi B) u``,
+    ``y_p = c_out . x_p``, with ``r = [y, y', y'', u, I]`` (``I`` as in
+    :class:`StateSpaceCoefficients`). Inputs ``y, dy, ddy, u``; n <= 8.
+
+    Parameters
+    ----------
+    phi : (n, n) array_like
+        State transition matrix e^(A t_d).
+    psi_b : (n,) array_like
+        Psi B, the input column.
+    c_out : (n,) array_like
+        Output row (``[1, 0, ...]`` in the observable form).
+    state_map : (n, 5) array_like
+        M: weights of y, y', y'', u, I in each state.
+    frame_s : float
+    integral_u_weight, integral_y_weight, integral_init : float, optional
+    """
+
+    def __init__(
+        self, phi, psi_b, c_out, state_map, frame_s, integral_u_weight=1.0, integral_y_weight=0.0,
+        integral_init=0.0, channels=1, **info,
+    ):
+        phi = np.asarray(phi, dtype=float)
+        if phi.ndim != 2 or phi.shape[0] != phi.shape[1]:
+            raise DesignError(f"phi must be a square matrix, got shape {phi.shape}")
+        n = phi.shape[0]
+        m = np.asarray(state_map, dtype=float)
+        if m.shape != (n, 5):
+            raise DesignError(f"state_map must have shape ({n}, 5), got {m.shape}")
+        psi_b = np.asarray(psi_b, dtype=float).reshape(-1)
+        c_out = np.asarray(c_out, dtype=float).reshape(-1)
+        design = {
+            "phi": phi.tolist(),
+            "psi_b": psi_b.tolist(),
+            "c_out": c_out.tolist(),
+            "state_map": m.tolist(),
+            **self._integral_keys(frame_s, integral_u_weight, integral_y_weight, integral_init),
+        }
+        super().__init__({**info, **design}, channels)

@@ -12,7 +12,7 @@ import argparse
 import importlib
 import sys
 
-from ._common import run_handler
+from ._common import Parser, run_handler
 
 __all__ = ["main", "build_parser"]
 
@@ -22,7 +22,7 @@ COMMANDS = ["design", "delay", "coefficients", "evaluate", "loop", "simulate", "
 
 def build_parser():
     """The top-level argument parser with every subcommand registered."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="delaycomp",
         description="Transport-delay compensation for human-in-the-loop simulators "
         "(NASA/CR-2007-215095). Exit status: 0 success, 1 failure, 2 usage or input error.",

@@ -8,7 +8,15 @@ import numpy as np
 
 from ..errors import DelaycompError
 
-__all__ = ["UsageError", "run_handler", "print_json", "float_arg", "positive_float", "int_list", "float_list"]
+__all__ = ["Parser", "UsageError", "run_handler", "print_json", "float_arg", "positive_float", "int_list", "float_list"]
+
+
+class Parser(__import__("argparse").ArgumentParser):
+    """ArgumentParser whose usage errors are one line on stderr, exit 2."""
+
+    def error(self, message):
+        print(f"{self.prog}: error: {message} (see --help)", file=sys.stderr)
+        sys.exit(2)
 
 
 class UsageError(Exception):
@@ -47,9 +55,13 @@ def print_json(obj):
 
 
 def float_arg(text):
-    """argparse type: a finite float."""
+    """argparse type: a finite float; ``K*pi`` or ``Kpi`` (e.g. ``6*pi``) is accepted too."""
+    t = text.strip().lower().replace(" ", "")
+    scale = 1.0
+    if t.endswith("pi"):
+        t, scale = t[:-2].rstrip("*") or "1", math.pi
     try:
-        x = float(text)
+        x = float(t) * scale
     except ValueError:
         raise UsageErrorArg(f"not a number: {text!r}") from None
     if not math.isfinite(x):

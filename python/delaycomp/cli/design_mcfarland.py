@@ -1,13 +1,45 @@
-"""`delaycomp design mcfarland`: not implemented yet."""
+"""`delaycomp design mcfarland`: McFarland's sinusoidal tuning, Eqs. (3.14)-(3.16)."""
 
-from ._common import UsageError
+import numpy as np
+
+from ._common import positive_float, print_json
+
+__all__ = ["register"]
 
 
 def register(dsub):
     """Add `design mcfarland`."""
-    p = dsub.add_parser("mcfarland", help="(not implemented yet)")
+    p = dsub.add_parser(
+        "mcfarland",
+        help="McFarland predictor by sinusoidal tuning, Eqs. (3.14)-(3.16)",
+        description="Design y_p(k) = y(k) + b0 v(k) + b1 v(k-1) + b2 v(k-2) (Eq. (3.11)) by "
+        "McFarland's sinusoidal tuning. --json prints a design that delaycomp.load_filter and "
+        "C's dc_filter_new load (kind 'mcfarland', key 'b').",
+    )
+    p.add_argument("--delay", type=positive_float, required=True, help="prediction time t_d in seconds")
+    p.add_argument("--frame", type=positive_float, required=True, help="frame time T in seconds")
+    p.add_argument(
+        "--w0",
+        type=positive_float,
+        default=6 * np.pi,
+        help="pass-band edge in rad/s, w0*T < pi; '6*pi' is accepted (default 6*pi = 18.84956, the "
+        "value that reproduces the report's coefficients)",
+    )
+    p.add_argument("--json", action="store_true", help="print the design as one JSON object")
     p.set_defaults(func=_run)
 
 
 def _run(args):
-    raise UsageError("'design mcfarland' is not implemented yet")
+    from ..mcfarland import sinusoidal_tuning
+
+    d = sinusoidal_tuning(args.delay, args.frame, args.w0)
+    design = d.to_dict()
+    design["format_version"] = 1
+    if args.json:
+        print_json(design)
+    else:
+        print(f"McFarland, t_d = {d.delay_s} s, T = {d.frame_s} s, w0 = {d.w0_rad_s:.4f} rad/s")
+        for i, b in enumerate(d.b):
+            print(f"  b{i} = {b: .6f} s")
+        print(f"  sum = {sum(d.b):.6f} s (= t_d, Eq. (3.12))")
+    return 0
