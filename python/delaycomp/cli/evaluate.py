@@ -1,13 +1,190 @@
-"""`delaycomp evaluate`: not implemented yet."""
+"""`delaycomp evaluate`: the offline test protocol of Chapter 5 on recorded runs."""
 
-from ._common import UsageError
+import math
+import sys
+import warnings
+
+from ._common import UsageError, float_list, int_list, print_json
+
+DEFAULT_DELAYS = "48,96,192,288"
 
 
 def register(sub):
     """Add the `evaluate` subcommand."""
-    p = sub.add_parser("evaluate", help="(not implemented yet)")
+    from ..predictors import names
+
+    p = sub.add_parser(
+        "evaluate",
+        help="evaluate predictors offline on recorded runs (Sec. 5: gain error index, effective prediction, spikes)",
+        description=(
+            "Run each predictor causally on each recorded run, delay its output by t_d and compare with the "
+            "undelayed signal (Sec. 5.2). Metrics exclude a warm-up (default 2 t_d + 1 s, i.e. 2n + 60 frames "
+            "at 60 Hz). Prints the tables of mean and std across runs (Tables 5.1-5.6) or, with --json, one "
+            "record per file, predictor and delay. McFarland uses sinusoidal tuning with w0 = 6 pi rad/s; "
+            "mcfarland-sr adds spike reduction with mu = 2.5; the state-space predictor uses the format's own "
+            "plant as reference model (cphs2017-plant for cphs2017) unless --reference-model is given; "
+            "'oracle' and 'oracle-state' are the least-squares optimal fixed-coefficient predictors of the "
+            "velocity and state families fitted non-causally on each run (limits, not usable predictors)."
+        ),
+    )
+    p.add_argument("files", nargs="+", metavar="FILE", help="recorded runs")
+    p.add_argument(
+        "--format",
+        default="cphs2017",
+        help="file format: cphs2017, delaycomp-csv, csv, parquet, ulog, dataflash, jsbsim or auto (default: cphs2017)",
+    )
+    p.add_argument("--axis", default="roll", choices=["roll", "pitch"], help="axis for ulog/dataflash/jsbsim (default: roll)")
+    p.add_argument(
+        "--map",
+        action="append",
+        default=[],
+        metavar="SIGNAL=COLUMN",
+        help="column mapping for csv/parquet/jsbsim, e.g. --map t=time --map y=roll --map dy=p (repeatable)",
+    )
+    p.add_argument(
+        "--delays",
+        type=float_list,
+        default=None,
+        metavar="MS,...",
+        help=f"delays in ms, each rounded to the nearest whole frame (default: {DEFAULT_DELAYS})",
+    )
+    p.add_argument(
+        "--delay-frames",
+        type=int_list,
+        default=None,
+        metavar="N,...",
+        help="delays in whole frames (overrides --delays)",
+    )
+    p.add_argument(
+        "--predictors",
+        default=",".join(names()),
+        metavar="NAME,...",
+        help=f"predictors to evaluate (default: all: {','.join(names())})",
+    )
+    p.add_argument(
+        "--reference-model",
+        default=None,
+        metavar="NAME|FILE",
+        help="reference model of the state-space predictor (default: the format's plant, e.g. cphs2017-plant)",
+    )
+    p.add_argument("--warmup", type=float, default=None, metavar="S", help="warm-up excluded from the metrics in s (default: 2 t_d + 1 s)")
+    p.add_argument("--mu", type=float, default=2.5, help="spike threshold mu of Eq. (4.1) for the spike count (default: 2.5)")
+    p.add_argument("--jobs", type=int, default=2, metavar="N", help="worker processes (default: 2)")
+    p.add_argument("--json", action="store_true", help="print the records as one JSON list")
+    p.add_argument("-o", "--output", default=None, metavar="REPORT.html", help="write a self-contained HTML report")
+    p.add_argument("--csv", default=None, metavar="FILE", help="write the tidy table as CSV")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
 
 
+def _mapping(items):
+    out = {}
+    for it in items:
+        if "=" not in it:
+            raise UsageError(f"--map expects SIGNAL=COLUMN, got {it!r}")
+        k, v = it.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out or None
+
+
 def _run(args):
-    raise UsageError("'evaluate' is not implemented yet")
+    from ..evaluate import DEFAULT_DELAYS_MS, delay_frames_from_ms, evaluate
+    from ..predictors import REGISTRY
+    from ..readers import read_run
+
+    preds = [p.strip() for p in args.predictors.split(",") if p.strip()]
+    unknown = [p for p in preds if p not in REGISTRY]
+    if unknown:
+        raise UsageError(f"unknown predictor(s) {', '.join(unknown)}; known: {', '.join(REGISTRY)}")
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.warmup is not None and not (args.warmup >= 0 and math.isfinite(args.warmup)):
+        raise UsageError(f"--warmup must be >= 0, got {args.warmup}")
+    if args.delay_frames is not None and any(n < 1 for n in args.delay_frames):
+        raise UsageError(f"--delay-frames must be >= 1, got {args.delay_frames}")
+    if args.delays is not None and any(d <= 0 for d in args.delays):
+        raise UsageError(f"--delays must be > 0 ms, got {args.delays}")
+    mapping = _mapping(args.map)
+    runs = []
+    caught = []
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        for f in args.files:
+            runs.append(read_run(f, format=args.format, mapping=mapping, axis=args.axis))
+        caught = list(w)
+    for m in caught:
+        print(f"delaycomp evaluate: warning: {m.message}", file=sys.stderr)
+    delays_ms = tuple(args.delays) if args.delays else DEFAULT_DELAYS_MS
+    options = {}
+    if args.reference_model:
+        options["reference_model"] = args.reference_model
+    if args.delay_frames is None:
+        for r in runs[:1]:
+            shown = ", ".join(
+                f"{d:g} ms -> {delay_frames_from_ms(d, r.frame_s)} frames = {delay_frames_from_ms(d, r.frame_s) * r.frame_s * 1e3:.4g} ms"
+                for d in delays_ms
+            )
+            print(f"delaycomp evaluate: delays at {1 / r.frame_s:.4g} Hz: {shown}", file=sys.stderr)
+    ev = evaluate(
+        runs,
+        predictors=preds,
+        delays_frames=args.delay_frames,
+        delays_ms=None if args.delay_frames else delays_ms,
+        warmup_s=args.warmup,
+        options=options,
+        spike_mu=args.mu,
+        jobs=args.jobs,
+        progress=not args.no_progress and not args.json and sys.stderr.isatty(),
+    )
+    for name, why in ev.unavailable().items():
+        print(f"delaycomp evaluate: warning: {name}: {why}", file=sys.stderr)
+    for run, r2 in ev.poor_fits().items():
+        print(f"delaycomp evaluate: warning: {run}: the smooth fit (4th-order polynomial + 13 sinusoids) explains "
+              f"only {100 * r2:.0f} % of y; effective_prediction_ms (the report's fit method) is unreliable there, "
+              f"read effective_prediction_align_ms", file=sys.stderr)
+    if args.csv:
+        ev.to_pandas().to_csv(args.csv, index=False)
+    if args.output:
+        from ..report import write_report
+
+        write_report(ev, runs, args.output, options=options)
+        print(f"delaycomp evaluate: wrote {args.output}", file=sys.stderr)
+    if args.json:
+        print_json(ev.to_records())
+    else:
+        _print_tables(ev)
+    return 0
+
+
+def _print_tables(ev):
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console()
+    s = ev.summary()
+    delays = sorted(s["delay_ms"].unique())
+    for title, metric, fmt in (
+        ("Effective prediction (ms), report's fit method: mean (std) across runs (Table 5.1 layout)",
+         "effective_prediction_ms", "{:.1f} ({:.1f})"),
+        ("Effective prediction (ms), least-squares alignment: mean (std)", "effective_prediction_align_ms", "{:.1f} ({:.1f})"),
+        ("Gain error index E, Eq. (5.1): mean (std) across runs (Table 5.2 layout)", "gain_error_index", "{:.4g} ({:.2g})"),
+        ("E / E uncompensated: mean (std)", "gain_error_normalized", "{:.3g} ({:.2g})"),
+        ("Spike frames per run (Eq. (4.1), r_d >= mu): mean (std)", "spike_count", "{:.1f} ({:.1f})"),
+        ("Largest spike ratio r_d: mean (std)", "max_spike_ratio", "{:.2f} ({:.2f})"),
+    ):
+        t = Table(title=title, title_justify="left")
+        t.add_column("predictor")
+        for d in delays:
+            t.add_column(f"{d:.4g} ms", justify="right")
+        by = {(r.predictor, r.delay_ms): r for r in s.itertuples()}
+        for p in ev.predictors:
+            row = [p]
+            for d in delays:
+                r = by.get((p, d))
+                if r is None:
+                    row.append("n/a")
+                    continue
+                sd = getattr(r, f"{metric}_std")
+                row.append(fmt.format(getattr(r, f"{metric}_mean"), 0.0 if sd != sd else sd))
+            t.add_row(*row)
+        con.print(t)

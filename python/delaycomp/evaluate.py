@@ -1,0 +1,518 @@
+"""The offline test protocol of Chapter 5: predict causally, delay by t_d,
+compare with the undelayed signal; sweeps over predictors, delays and runs."""
+
+import ctypes
+import math
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import metrics as M
+from . import predictors as P
+from .errors import DataError, DesignError
+
+__all__ = [
+    "warmup_frames",
+    "delay_frames_from_ms",
+    "predict",
+    "compensate",
+    "RunContext",
+    "evaluate_run",
+    "Evaluation",
+    "evaluate",
+    "DEFAULT_DELAYS_MS",
+    "DEFAULT_SPIKE_MU",
+    "RECORD_KEYS",
+]
+
+#: The report's delays (Tables 5.1-5.5), in ms.
+DEFAULT_DELAYS_MS = (48, 96, 192, 288)
+
+#: Spike threshold mu of Eq. (4.1) for the spike metrics.
+DEFAULT_SPIKE_MU = 2.5
+
+#: Keys of every record, in column order.
+RECORD_KEYS = (
+    "file", "run", "predictor", "family", "causal", "delay_frames", "delay_ms", "frame_ms",
+    "warmup_frames", "n_samples",
+    "gain_error_index", "gain_error_normalized", "gain_error_rms",
+    "gain_error_fit", "fit_floor", "fit_r2", "gain_error_aligned",
+    "effective_prediction_ms", "effective_prediction_align_ms",
+    "spike_count", "spike_events", "max_spike_ratio",
+    "error",
+)
+
+
+def warmup_frames(delay_frames, frame_s, warmup_s=None):
+    """Frames excluded from the metrics at the start of a run.
+
+    Default ``2 n + round(1 s / T)``: two delays (the predictor's history and
+    the delay line fill up; the adaptive predictors start learning n frames
+    in) plus one second, i.e. ``2n + 60`` at 60 Hz. With ``warmup_s`` given:
+    ``round(warmup_s / T)``.
+    """
+    if warmup_s is None:
+        return int(2 * math.ceil(delay_frames) + round(1.0 / frame_s))
+    if not (warmup_s >= 0 and math.isfinite(warmup_s)):
+        raise DesignError(f"warmup_s must be >= 0, got {warmup_s!r}")
+    return int(round(warmup_s / frame_s))
+
+
+def delay_frames_from_ms(delay_ms, frame_s):
+    """The whole number of frames nearest to ``delay_ms`` (at least 1)."""
+    n = int(round(float(delay_ms) * 1e-3 / frame_s))
+    if n < 1:
+        raise DesignError(f"delay {delay_ms} ms is less than half a frame ({frame_s * 1e3:.4g} ms)")
+    return n
+
+
+def _signals(run):
+    out = {"x": run.y, "y": run.y, "dy": run.dy, "ddy": run.ddy, "u": run.u}
+    if run.u is not None:
+        u = np.where(np.isfinite(run.u), run.u, 0.0)
+        out["iu"] = np.concatenate(([0.0], np.cumsum(0.5 * (u[1:] + u[:-1]) * run.frame_s)))
+    return out
+
+
+def predict(run, predictor, delay_frames, options=None, warmup=None):
+    """The causal prediction ``y_p`` of ``run.y`` by ``predictor`` for a delay
+    of ``delay_frames``: the filter is run sample by sample in batch
+    (``Filter.process``), so ``y_p[k]`` uses samples up to k only (except the
+    non-causal oracles, which are fitted on the whole run).
+
+    Parameters
+    ----------
+    run : Run
+    predictor : str or filter
+        A registry name (:mod:`delaycomp.predictors`) or a built filter.
+    delay_frames : int
+    options : dict, optional
+        Passed to the factory.
+    warmup : int, optional
+        Warm-up frames (the oracle's fitting window starts there).
+
+    Returns
+    -------
+    ndarray
+    """
+    n = int(delay_frames)
+    if n != delay_frames or n < 1:
+        raise DesignError(f"delay_frames must be a whole number >= 1, got {delay_frames!r}")
+    opts = dict(options or {})
+    if isinstance(predictor, str):
+        if warmup is None:
+            warmup = warmup_frames(n, run.frame_s)
+        opts.setdefault("start", int(warmup))
+        f = P.make(predictor, run.frame_s, n, run, opts)
+    else:
+        f = predictor
+    sig = _signals(run)
+    args = []
+    for name in f.inputs:
+        v = sig.get(name)
+        if v is None:
+            raise P.PredictorUnavailable(f"predictor needs signal {name!r}, which run {run.name!r} does not have")
+        args.append(v)
+    if hasattr(f, "reset"):
+        f.reset()
+    return np.asarray(f.process(*args), dtype=float)
+
+
+def compensate(y_p, delay_frames):
+    """``y_c(k) = y_p(k - n)``: the prediction delayed by t_d (the offline
+    stand-in for the transport delay, Sec. 5.1). The first n samples hold
+    ``y_p[0]`` (the delay line primed with the first sample)."""
+    n = int(delay_frames)
+    y_p = np.asarray(y_p, dtype=float)
+    out = np.empty_like(y_p)
+    out[n:] = y_p[: y_p.size - n]
+    out[:n] = y_p[0]
+    return out
+
+
+class RunContext:
+    """Per-run cached analysis: the smooth fit of the undelayed signal
+    (Sec. 5.1), its spline for alignment, and per-delay window bases."""
+
+    def __init__(self, run, n_sines=13, poly_order=4, refine=True):
+        self.run = run
+        self.fit = M.fit_smooth(run.t, run.y, n_sines=n_sines, poly_order=poly_order, refine=refine)
+        self.spline = M.index_spline(run.y)
+        self._wb = {}
+
+    def window_basis(self, start):
+        if start not in self._wb:
+            self._wb[start] = M._WindowBasis(self.fit, self.run.t[start:])
+        return self._wb[start]
+
+
+def _nan_record():
+    return {k: math.nan for k in (
+        "gain_error_index", "gain_error_normalized", "gain_error_rms", "gain_error_fit", "fit_floor",
+        "gain_error_aligned", "effective_prediction_ms", "effective_prediction_align_ms", "max_spike_ratio")} | {
+        "spike_count": -1, "spike_events": -1}
+
+
+def evaluate_run(run, predictors=None, delays_frames=(3, 6, 12, 17), warmup_s=None, options=None,
+                 spike_mu=DEFAULT_SPIKE_MU, context=None, spectra=False, on_result=None):
+    """Evaluate predictors on one run at several delays (Sec. 5.2 protocol).
+
+    For each delay n (whole frames) and predictor: ``y_p`` causally
+    (:func:`predict`), ``y_c = y_p(k - n)`` (:func:`compensate`), and over the
+    window after the warm-up (:func:`warmup_frames`):
+
+    - ``gain_error_index``: E of Eq. (5.1), ``sum (y_c - y)^2``;
+    - ``gain_error_normalized``: E / E of the uncompensated ``y(k - n)``;
+    - ``gain_error_rms``: ``sqrt(E / N)``;
+    - ``gain_error_fit``: the report's separated gain error (Sec. 5.1), E
+      between ``y_c`` and its own smooth fit; ``fit_floor`` is the same for
+      the undelayed ``y`` (what the fit cannot represent, a floor shared by
+      every predictor); ``fit_r2`` is the fraction of y's variance the smooth fit
+      explains (method (a) below is unreliable when it is low);
+    - ``gain_error_aligned``: E between ``y_c`` and ``y`` shifted by the
+      least-squares alignment (gain distortion with the phase error removed);
+    - ``effective_prediction_ms``: the report's method, shift of the smooth
+      fit of ``y_c`` against the fit of ``y`` (:func:`metrics.fit_shift`);
+    - ``effective_prediction_align_ms``: least-squares time alignment;
+    - ``spike_count``, ``spike_events``, ``max_spike_ratio``: Eq. (4.1) on
+      ``y_p`` with ``mu = spike_mu``.
+
+    Predictors that cannot be built for this run (missing implementation or
+    signal) give a record with NaN metrics and the reason in ``error``.
+
+    Returns
+    -------
+    list of dict
+        One record per (delay, predictor), keys :data:`RECORD_KEYS` (and
+        ``freq`` with a :class:`metrics.FrequencyError` if ``spectra``).
+    """
+    predictors = list(predictors or P.names())
+    opts = dict(options or {})
+    ctx = context or RunContext(run)
+    y = run.y
+    T = run.frame_s
+    out = []
+    for n in delays_frames:
+        n = int(n)
+        w0 = warmup_frames(n, T, warmup_s)
+        if w0 >= run.n - 20:
+            raise DataError(f"{run.source}: run too short ({run.n} frames) for a warm-up of {w0} frames at {n} frames of delay")
+        y_w = y[w0:]
+        e_unc = M.error_index(compensate(y, n)[w0:], y_w)
+        wb = ctx.window_basis(w0)
+        fit_floor = M.error_index(y_w, wb.B @ ctx.fit.coef)
+        for name in predictors:
+            spec = P.get(name)
+            rec = {
+                "file": str(run.meta.get("source", run.name)),
+                "run": run.name,
+                "predictor": name,
+                "family": spec.family,
+                "causal": spec.causal,
+                "delay_frames": n,
+                "delay_ms": n * T * 1e3,
+                "frame_ms": T * 1e3,
+                "warmup_frames": w0,
+                "n_samples": int(run.n - w0),
+                "fit_r2": ctx.fit.r2,
+                "error": "",
+            }
+            try:
+                y_p = predict(run, name, n, {**opts, "start": w0}, warmup=w0)
+            except P.PredictorUnavailable as e:
+                rec.update(_nan_record())
+                rec["error"] = str(e)
+                out.append(rec)
+                if on_result:
+                    on_result(rec)
+                continue
+            y_c = compensate(y_p, n)
+            yc_w = y_c[w0:]
+            E = M.error_index(yc_w, y_w)
+            p_fit, fs = M.effective_prediction_fit(run.t[w0:], yc_w, ctx.fit, n * T, T, _wb=wb)
+            al = M.time_alignment(y_c, y, n, w0, spline=ctx.spline)
+            sp = M.spikes(y_p, y, mu=spike_mu, start=max(w0 - n, 0))
+            nfin = int(np.count_nonzero(np.isfinite(yc_w - y_w)))
+            rec.update(
+                gain_error_index=E,
+                gain_error_normalized=E / e_unc if e_unc > 0 else math.nan,
+                gain_error_rms=math.sqrt(E / nfin) if nfin else math.nan,
+                gain_error_fit=fs.gain_error_index,
+                fit_floor=fit_floor,
+                gain_error_aligned=al.residual_index,
+                effective_prediction_ms=p_fit * 1e3,
+                effective_prediction_align_ms=(n - al.shift_frames) * T * 1e3,
+                spike_count=sp.count,
+                spike_events=sp.events,
+                max_spike_ratio=sp.max_ratio,
+            )
+            if spectra:
+                rec["freq"] = M.frequency_error(yc_w, y_w, T)
+            out.append(rec)
+            if on_result:
+                on_result(rec)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# sweeps
+# ---------------------------------------------------------------------------
+@contextmanager
+def _single_thread_blas():
+    """Run BLAS single-threaded inside (restored after): the small dense
+    solves here are several times faster without OpenBLAS threads, and the
+    sweep parallelizes over processes instead."""
+    fns = _openblas_fns()
+    if fns is None:
+        yield
+        return
+    get, set_ = fns
+    old = get()
+    set_(1)
+    try:
+        yield
+    finally:
+        set_(old)
+
+
+def _openblas_fns():
+    try:
+        with open("/proc/self/maps") as fh:
+            libs = {line.split()[-1] for line in fh if "openblas" in line.lower() and line.split()[-1].startswith("/")}
+    except OSError:
+        return None
+    for lib in sorted(libs):
+        try:
+            h = ctypes.CDLL(lib)
+        except OSError:
+            continue
+        for prefix in ("scipy_openblas", "openblas"):
+            for suffix in ("64_", ""):
+                g = getattr(h, f"{prefix}_get_num_threads{suffix}", None)
+                s = getattr(h, f"{prefix}_set_num_threads{suffix}", None)
+                if g is not None and s is not None:
+                    g.restype = ctypes.c_int
+                    s.argtypes = [ctypes.c_int]
+                    return g, s
+    return None
+
+
+def _worker_init():
+    fns = _openblas_fns()
+    if fns is not None:
+        fns[1](1)
+    warnings.simplefilter("ignore")
+
+
+def _unit(run, predictors, delays, warmup_s, options, spike_mu, spectra):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return evaluate_run(run, predictors, delays, warmup_s, options, spike_mu, spectra=spectra)
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """Results of a sweep: one record per (run, delay, predictor).
+
+    Attributes
+    ----------
+    records : tuple of dict
+        Keys :data:`RECORD_KEYS`.
+    predictors : tuple of str
+    delays_frames : tuple
+        Per run, the delays evaluated (same for runs of equal frame).
+    config : dict
+        Warm-up, mu, options, requested delays.
+    """
+
+    records: tuple
+    predictors: tuple
+    config: dict = field(default_factory=dict)
+
+    def to_pandas(self):
+        """The tidy table (one row per run, delay and predictor)."""
+        import pandas as pd
+
+        rows = [{k: r.get(k) for k in RECORD_KEYS} for r in self.records]
+        return pd.DataFrame(rows, columns=list(RECORD_KEYS))
+
+    def to_records(self):
+        """Records as JSON-able dicts (NaN as None)."""
+        out = []
+        for r in self.records:
+            d = {}
+            for k in RECORD_KEYS:
+                v = r.get(k)
+                if isinstance(v, (float, np.floating)):
+                    v = None if not math.isfinite(v) else float(v)
+                elif isinstance(v, np.integer):
+                    v = int(v)
+                d[k] = v
+            out.append(d)
+        return out
+
+    def to_json(self, indent=None):
+        import json
+
+        return json.dumps(self.to_records(), indent=indent)
+
+    def summary(self, metrics=("effective_prediction_ms", "gain_error_index", "gain_error_normalized",
+                               "effective_prediction_align_ms", "gain_error_fit", "gain_error_aligned",
+                               "spike_count", "max_spike_ratio")):
+        """Mean and standard deviation across runs per (delay, predictor): the
+        layout of Tables 5.1-5.6 (columns ``<metric>_mean``, ``<metric>_std``,
+        ``runs``)."""
+        df = self.to_pandas()
+        df = df[df["error"] == ""]
+        g = df.groupby(["delay_frames", "predictor"], sort=False)
+        agg = g[list(metrics)].agg(["mean", "std"])
+        agg.columns = [f"{a}_{b}" for a, b in agg.columns]
+        agg["runs"] = g.size()
+        agg["delay_ms"] = g["delay_ms"].mean()
+        agg = agg.reset_index()
+        order = {p: i for i, p in enumerate(self.predictors)}
+        agg["_o"] = agg["predictor"].map(order)
+        return agg.sort_values(["delay_frames", "_o"]).drop(columns="_o").reset_index(drop=True)
+
+    def table(self, metric="gain_error_index", stat="mean"):
+        """A wide table: rows delays (ms), columns predictors, cells ``stat`` of
+        ``metric`` across runs (Table 5.2 layout for the default)."""
+        s = self.summary((metric,))
+        t = s.pivot(index="delay_ms", columns="predictor", values=f"{metric}_{stat}")
+        return t[[p for p in self.predictors if p in t.columns]]
+
+    def poor_fits(self, r2_min=0.95):
+        """``{run: R^2}`` for runs whose smooth fit (Sec. 5.1) explains less than
+        ``r2_min`` of y's variance: there the report's effective-prediction
+        method is unreliable and the alignment method should be read."""
+        out = {}
+        for r in self.records:
+            v = r.get("fit_r2")
+            if v is not None and v == v and v < r2_min:
+                out[r["run"]] = float(v)
+        return out
+
+    def unavailable(self):
+        """``{predictor: reason}`` for predictors that could not be built."""
+        out = {}
+        for r in self.records:
+            if r.get("error"):
+                out.setdefault(r["predictor"], r["error"])
+        return out
+
+
+def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s=None, options=None,
+             spike_mu=DEFAULT_SPIKE_MU, jobs=2, progress=True, spectra=False):
+    """Sweep predictors x delays x runs, in parallel over processes.
+
+    Parameters
+    ----------
+    runs : sequence of Run
+    predictors : sequence of str, optional
+        Registry names (default: all).
+    delays_frames : sequence of int, optional
+        Delays in whole frames; or give ``delays_ms`` (each rounded to the
+        nearest whole frame of each run). Default: ``DEFAULT_DELAYS_MS``.
+    warmup_s : float, optional
+        Warm-up excluded from the metrics; default ``2 t_d + 1 s``.
+    options : dict, optional
+        Factory options (``reference_model``, ``w0_rad_s``, ``mu``,
+        ``adaptive``: {algorithm: {...}}, ``statespace``: {...}).
+    jobs : int, optional
+        Worker processes (default 2; 1 runs in this process).
+    progress : bool, optional
+        A rich progress bar on stderr.
+    spectra : bool, optional
+        Also compute the frequency-domain gain and phase errors (kept in the
+        records under ``freq``, not in the table).
+
+    Returns
+    -------
+    Evaluation
+    """
+    runs = list(runs)
+    if not runs:
+        raise DataError("no runs to evaluate")
+    predictors = tuple(predictors or P.names())
+    for p in predictors:
+        P.get(p)
+    if delays_frames is None:
+        dms = DEFAULT_DELAYS_MS if delays_ms is None else tuple(delays_ms)
+        per_run = [tuple(sorted({delay_frames_from_ms(d, r.frame_s) for d in dms})) for r in runs]
+    else:
+        for d in delays_frames:
+            if int(d) != d or d < 1:
+                raise DesignError(f"delays_frames must be whole numbers >= 1, got {d!r}")
+        per_run = [tuple(int(d) for d in delays_frames)] * len(runs)
+    jobs = max(1, int(jobs))
+    # import the design modules (python-control, ~2 s) once here, before forking workers
+    from . import mcfarland  # noqa: F401
+
+    try:
+        from . import statespace  # noqa: F401
+    except ImportError:
+        pass
+    results = [None] * len(runs)
+    prog = _Progress(len(runs), progress)
+    args = [(r, predictors, d, warmup_s, options, spike_mu, spectra) for r, d in zip(runs, per_run)]
+    if jobs == 1 or len(runs) == 1:
+        with prog, _single_thread_blas():
+            for i, a in enumerate(args):
+                results[i] = _unit(*a)
+                prog.advance(runs[i].name)
+    else:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        with ProcessPoolExecutor(max_workers=min(jobs, len(runs)), mp_context=ctx, initializer=_worker_init) as ex:
+            # submit (and so fork the workers) before the progress bar starts its thread
+            futs = {ex.submit(_unit, *a): i for i, a in enumerate(args)}
+            with prog:
+                for fut in as_completed(futs):
+                    i = futs[fut]
+                    results[i] = fut.result()
+                    prog.advance(runs[i].name)
+    records = tuple(rec for res in results for rec in res)
+    config = {
+        "warmup_s": warmup_s,
+        "warmup_default": "2 t_d + 1 s" if warmup_s is None else None,
+        "spike_mu": spike_mu,
+        "delays_ms_requested": list(delays_ms) if delays_ms is not None else None,
+        "delays_frames": [list(d) for d in per_run],
+        "options": {k: v for k, v in (options or {}).items() if isinstance(v, (str, int, float, bool))},
+        "runs": [r.name for r in runs],
+    }
+    return Evaluation(records=records, predictors=predictors, config=config)
+
+
+class _Progress:
+    def __init__(self, total, enabled):
+        self.total = total
+        self.enabled = enabled
+        self._p = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self._p = Progress(
+                TextColumn("evaluating"), BarColumn(), MofNCompleteColumn(), TextColumn("runs"),
+                TimeElapsedColumn(), TextColumn("{task.description}"),
+                console=Console(stderr=True), transient=True,
+            )
+            self._p.__enter__()
+            self._task = self._p.add_task("", total=self.total)
+        return self
+
+    def advance(self, name):
+        if self._p is not None:
+            self._p.update(self._task, advance=1, description=str(name)[-40:])
+
+    def __exit__(self, *exc):
+        if self._p is not None:
+            self._p.__exit__(*exc)
+        return False

@@ -1,0 +1,761 @@
+"""Error metrics of delay compensation (Sec. 5.1): the error index of Eq. (5.1),
+the gain error index and effective prediction from smooth fits, least-squares
+time alignment, spikes (Sec. 4.1), frequency-domain gain and phase errors, and
+spectral summaries."""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal as _signal
+from scipy.interpolate import CubicSpline
+from scipy.optimize import least_squares, minimize_scalar
+
+from .errors import DataError, DesignError
+
+__all__ = [
+    "error_index",
+    "rmse",
+    "SmoothFit",
+    "fit_smooth",
+    "FitShift",
+    "fit_shift",
+    "effective_prediction_fit",
+    "effective_prediction_align",
+    "Alignment",
+    "time_alignment",
+    "index_spline",
+    "SpikeStats",
+    "spikes",
+    "spike_ratio",
+    "FrequencyError",
+    "frequency_error",
+    "psd",
+    "band_power",
+    "peak_frequency",
+]
+
+
+# ---------------------------------------------------------------------------
+# Eq. (5.1)
+# ---------------------------------------------------------------------------
+def _pair(a, b, names=("y_c", "y")):
+    a = np.asarray(a, dtype=float).reshape(-1)
+    b = np.asarray(b, dtype=float).reshape(-1)
+    if a.shape != b.shape:
+        raise DataError(f"{names[0]} and {names[1]} must have the same length, got {a.size} and {b.size}")
+    return a, b
+
+
+def error_index(y_c, y):
+    """The error index of Eq. (5.1), ``E = sum_i (y_c(i) - y(i))^2``.
+
+    A plain sum over the samples given (the caller picks the evaluation
+    window, which is why E grows with the run's length: compare runs of equal
+    length, or use the RMS ``sqrt(E / N)`` = :func:`rmse`, or normalize by the
+    uncompensated E). Samples where either signal is non-finite are skipped.
+
+    Parameters
+    ----------
+    y_c : array_like
+        The compensated signal: the prediction delayed by t_d.
+    y : array_like
+        The undelayed signal.
+
+    Returns
+    -------
+    float
+    """
+    a, b = _pair(y_c, y)
+    d = a - b
+    d = d[np.isfinite(d)]
+    return float(np.dot(d, d))
+
+
+def rmse(y_c, y):
+    """Root mean square of ``y_c - y`` over the finite samples (= sqrt(E/N), Eq. (5.1))."""
+    a, b = _pair(y_c, y)
+    d = a - b
+    d = d[np.isfinite(d)]
+    if d.size == 0:
+        return math.nan
+    return float(np.sqrt(np.dot(d, d) / d.size))
+
+
+# ---------------------------------------------------------------------------
+# Smooth fits: 4th-order polynomial plus 13 sinusoids (Sec. 5.1)
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class SmoothFit:
+    """The analytic fitting function of Sec. 5.1:
+    ``f(t) = sum_j p_j tau^j + sum_k [a_k sin(w_k t') + b_k cos(w_k t')]``
+    with ``t' = t - t_mid_s`` and ``tau = t' / t_half_s``.
+
+    Attributes
+    ----------
+    w_rad_s : ndarray
+        The sinusoids' frequencies.
+    coef : ndarray
+        ``[p_0..p_order, a_1, b_1, ..., a_m, b_m]``.
+    poly_order : int
+    t_mid_s, t_half_s : float
+        Centre and half-span of the fitted interval.
+    residual_rms : float
+        RMS of the fitted signal minus the fit over the fitted samples.
+    r2 : float
+        Fraction of the signal's variance explained.
+    """
+
+    w_rad_s: np.ndarray
+    coef: np.ndarray
+    poly_order: int
+    t_mid_s: float
+    t_half_s: float
+    residual_rms: float
+    r2: float
+
+    @property
+    def n_coef(self):
+        return self.poly_order + 1 + 2 * self.w_rad_s.size
+
+    def basis(self, t_s):
+        """The design matrix ``(len(t), n_coef)`` at times ``t_s``."""
+        return _basis(np.asarray(t_s, dtype=float), self.w_rad_s, self.poly_order, self.t_mid_s, self.t_half_s)
+
+    def __call__(self, t_s, coef=None):
+        """Evaluate the fit (or the same basis with other coefficients ``coef``)."""
+        return self.basis(t_s) @ (self.coef if coef is None else coef)
+
+    def shifted_coef(self, shift_s, coef=None):
+        """Coefficients of ``f(t - shift_s)`` in the same basis (exact: the
+        polynomial by the binomial theorem, each sinusoid by a rotation).
+
+        Parameters
+        ----------
+        shift_s : float or array_like
+            One shift or ``S`` shifts.
+        coef : array_like, optional
+            Coefficients to shift (default :attr:`coef`).
+
+        Returns
+        -------
+        ndarray
+            ``(n_coef,)`` or ``(S, n_coef)``.
+        """
+        c = self.coef if coef is None else np.asarray(coef, dtype=float)
+        s = np.atleast_1d(np.asarray(shift_s, dtype=float))
+        q = self.poly_order + 1
+        out = np.empty((s.size, c.size))
+        sigma = -s / self.t_half_s
+        # p(tau - sigma') with sigma' = s / t_half: new_i = sum_{j>=i} p_j C(j,i) (-s/h)^(j-i)
+        pw = sigma[:, None] ** np.arange(q)[None, :]
+        for i in range(q):
+            acc = np.zeros(s.size)
+            for j in range(i, q):
+                acc += c[j] * math.comb(j, i) * pw[:, j - i]
+            out[:, i] = acc
+        a = c[q::2]
+        b = c[q + 1::2]
+        ws = s[:, None] * self.w_rad_s[None, :]
+        cw, sw = np.cos(ws), np.sin(ws)
+        # a sin(w(t-s)) + b cos(w(t-s)) = (a cos ws + b sin ws) sin wt + (b cos ws - a sin ws) cos wt
+        out[:, q::2] = a * cw + b * sw
+        out[:, q + 1::2] = b * cw - a * sw
+        return out[0] if np.ndim(shift_s) == 0 else out
+
+
+def _basis(t, w, order, t_mid, t_half):
+    tp = t - t_mid
+    tau = tp / t_half
+    q = order + 1
+    B = np.empty((t.size, q + 2 * w.size))
+    B[:, 0] = 1.0
+    for j in range(1, q):
+        B[:, j] = B[:, j - 1] * tau
+    wt = tp[:, None] * w[None, :]
+    B[:, q::2] = np.sin(wt)
+    B[:, q + 1::2] = np.cos(wt)
+    return B
+
+
+def _peak_frequency_of(r, frame_s, pad, f_lo, f_hi, taken, min_sep):
+    n = r.size
+    nfft = int(2 ** math.ceil(math.log2(n * pad)))
+    spec = np.abs(np.fft.rfft(r * np.hanning(n), nfft))
+    f = np.fft.rfftfreq(nfft, frame_s)
+    ok = (f >= f_lo) & (f <= f_hi)
+    for ft in taken:
+        ok &= np.abs(f - ft) >= min_sep
+    if not ok.any():
+        return None
+    idx = np.flatnonzero(ok)
+    k = idx[np.argmax(spec[idx])]
+    if 0 < k < spec.size - 1:
+        # parabolic interpolation of the log magnitude around the peak bin
+        a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
+        den = a - 2 * b + c
+        off = 0.5 * (a - c) / den if den != 0 else 0.0
+        return float((k + np.clip(off, -0.5, 0.5)) * (f[1] - f[0]))
+    return float(f[k])
+
+
+def fit_smooth(t_s, x, n_sines=13, poly_order=4, refine=True, f_max_hz=None):
+    """Fit ``x(t)`` with a polynomial plus sinusoids of free frequency,
+    amplitude and phase: the smooth fitting function of Sec. 5.1 (a 4th-order
+    polynomial and 13 sinusoids by default).
+
+    The frequencies are found greedily (the highest peak of the zero-padded,
+    Hann-windowed spectrum of the current residual, interpolated between bins,
+    then a linear least-squares refit of all terms), then refined jointly with
+    the amplitudes by nonlinear least squares (Levenberg-Marquardt with the
+    analytic Jacobian) when ``refine`` is true. Frequencies are kept at or
+    above 0.75 cycles per fitted span, where a sinusoid is no longer
+    distinguishable from the polynomial.
+
+    Parameters
+    ----------
+    t_s, x : array_like
+        Uniformly sampled times (s) and signal; non-finite samples are skipped.
+    n_sines : int, optional
+    poly_order : int, optional
+    refine : bool, optional
+    f_max_hz : float, optional
+        Highest frequency considered (default 0.4 of the sampling rate).
+
+    Returns
+    -------
+    SmoothFit
+    """
+    t = np.asarray(t_s, dtype=float).reshape(-1)
+    x = np.asarray(x, dtype=float).reshape(-1)
+    if t.shape != x.shape:
+        raise DataError(f"t_s and x must have the same length, got {t.size} and {x.size}")
+    if int(n_sines) != n_sines or n_sines < 0:
+        raise DesignError(f"n_sines must be a whole number >= 0, got {n_sines!r}")
+    if int(poly_order) != poly_order or poly_order < 0:
+        raise DesignError(f"poly_order must be a whole number >= 0, got {poly_order!r}")
+    ok = np.isfinite(x) & np.isfinite(t)
+    t, x = t[ok], x[ok]
+    n_coef = poly_order + 1 + 2 * n_sines
+    if t.size < 2 * n_coef:
+        raise DataError(f"fit_smooth needs at least {2 * n_coef} finite samples, got {t.size}")
+    frame_s = float(np.median(np.diff(t)))
+    t_mid = 0.5 * (t[0] + t[-1])
+    t_half = max(0.5 * (t[-1] - t[0]), frame_s)
+    span = t[-1] - t[0]
+    f_lo = 0.75 / span
+    f_hi = 0.4 / frame_s if f_max_hz is None else float(f_max_hz)
+    min_sep = 0.5 / span
+    freqs = []
+    B = _basis(t, np.zeros(0), poly_order, t_mid, t_half)
+    c = np.linalg.lstsq(B, x, rcond=None)[0]
+    r = x - B @ c
+    for _ in range(int(n_sines)):
+        f = _peak_frequency_of(r, frame_s, 8, f_lo, f_hi, freqs, min_sep)
+        if f is None:
+            break
+        freqs.append(f)
+        B = _basis(t, 2 * np.pi * np.array(freqs), poly_order, t_mid, t_half)
+        c = np.linalg.lstsq(B, x, rcond=None)[0]
+        r = x - B @ c
+    w = 2 * np.pi * np.array(freqs)
+    q = poly_order + 1
+    if refine and w.size:
+        tp = t - t_mid
+
+        def resid(p):
+            return _basis(t, p[:w.size], poly_order, t_mid, t_half) @ p[w.size:] - x
+
+        def jac(p):
+            ww = p[:w.size]
+            cc = p[w.size:]
+            Bm = _basis(t, ww, poly_order, t_mid, t_half)
+            a, b = cc[q::2], cc[q + 1::2]
+            wt = tp[:, None] * ww[None, :]
+            Jw = tp[:, None] * (a * np.cos(wt) - b * np.sin(wt))
+            return np.hstack([Jw, Bm])
+
+        sol = least_squares(resid, np.concatenate([w, c]), jac=jac, method="lm", max_nfev=30, xtol=1e-10)
+        w2 = sol.x[:w.size]
+        if np.all(np.isfinite(sol.x)) and np.all(w2 > 2 * np.pi * f_lo * 0.5) and sol.cost <= 0.5 * float(r @ r):
+            w, c = w2, sol.x[w.size:]
+            r = -sol.fun
+    var = float(np.var(x))
+    res_ss = float(r @ r)
+    return SmoothFit(
+        w_rad_s=np.array(w, dtype=float),
+        coef=np.array(c, dtype=float),
+        poly_order=int(poly_order),
+        t_mid_s=float(t_mid),
+        t_half_s=float(t_half),
+        residual_rms=math.sqrt(res_ss / x.size),
+        r2=(1.0 - res_ss / (var * x.size)) if var > 0 else 1.0,
+    )
+
+
+@dataclass(frozen=True)
+class FitShift:
+    """Result of :func:`fit_shift`.
+
+    Attributes
+    ----------
+    shift_s : float
+        The lag s of the compensated signal's fit behind the reference fit:
+        ``fit_c(t) ~ fit_y(t - s)``.
+    gain_error_index : float
+        Eq. (5.1) between the compensated signal and its own smooth fit
+        (the report's gain error index, Sec. 5.1).
+    n : int
+        Samples in the window.
+    coef : ndarray
+        The compensated signal's fit coefficients (basis of the reference fit).
+    """
+
+    shift_s: float
+    gain_error_index: float
+    n: int
+    coef: np.ndarray
+
+
+class _WindowBasis:
+    """Precomputed basis of a SmoothFit over one evaluation window: QR for the
+    linear refit and the Gram matrix for shift costs."""
+
+    def __init__(self, fit, t_window):
+        self.fit = fit
+        self.B = fit.basis(t_window)
+        self.Q, self.R = np.linalg.qr(self.B)
+        self.G = self.B.T @ self.B
+
+
+def fit_shift(fit_y, t_s, y_c, s_min_s, s_max_s, step_s, _wb=None):
+    """The report's phase-error method (Sec. 5.1): fit ``y_c`` with the same
+    smooth basis as the undelayed signal's fit ``fit_y`` (same frequencies,
+    amplitudes, phases and polynomial refitted by linear least squares), then
+    find the shift ``s`` that best aligns the two analytic curves,
+    ``min_s sum_i (fit_c(t_i) - fit_y(t_i - s))^2``, searched on a grid of
+    ``10 step_s`` within ``[s_min_s, s_max_s]``, then on a grid of ``step_s``
+    around the best point, and refined by a parabola through the three best
+    grid points. The gain error index is Eq. (5.1) between
+    ``y_c`` and ``fit_c``.
+
+    The shift cost is evaluated exactly in coefficient space,
+    ``(c_c - c(s))^T G (c_c - c(s))`` with the window's Gram matrix G and
+    :meth:`SmoothFit.shifted_coef`, so the fine grid costs no resampling.
+    """
+    t = np.asarray(t_s, dtype=float)
+    yc = np.asarray(y_c, dtype=float)
+    if not np.all(np.isfinite(yc)):
+        ok = np.isfinite(yc)
+        t, yc = t[ok], yc[ok]
+        _wb = None
+    wb = _wb if _wb is not None else _WindowBasis(fit_y, t)
+    qty = wb.Q.T @ yc
+    coef = np.linalg.solve(wb.R, qty) if np.all(np.abs(np.diag(wb.R)) > 1e-12 * np.abs(wb.R).max()) else np.linalg.lstsq(wb.B, yc, rcond=None)[0]
+    gei = max(float(yc @ yc - qty @ qty), 0.0)
+    if gei < 1e-9 * float(yc @ yc):
+        # cancellation floor of ||y||^2 - ||Q^T y||^2: compute directly
+        r = yc - wb.B @ coef
+        gei = float(r @ r)
+    def costs(grid):
+        D = coef[None, :] - fit_y.shifted_coef(grid)
+        return np.sum((D @ wb.G) * D, axis=1)
+
+    # coarse grid at 10 steps, then the fine grid within one coarse step of its minimum
+    coarse = np.arange(s_min_s, s_max_s + 5 * step_s, 10 * step_s)
+    kc = int(np.argmin(costs(coarse)))
+    grid = np.arange(coarse[kc] - 10 * step_s, coarse[kc] + 10.5 * step_s, step_s)
+    cost = costs(grid)
+    k = int(np.argmin(cost))
+    s = float(grid[k])
+    if 0 < k < grid.size - 1:
+        a, b, c = cost[k - 1:k + 2]
+        den = a - 2 * b + c
+        if den > 0:
+            s += float(np.clip(0.5 * (a - c) / den, -0.5, 0.5)) * step_s
+    return FitShift(shift_s=s, gain_error_index=gei, n=int(yc.size), coef=coef)
+
+
+def effective_prediction_fit(t_s, y_c, fit_y, delay_s, frame_s, search_frames=5, step_frames=0.1, _wb=None):
+    """Effective prediction (s) by the report's method (Sec. 5.1): ``t_d - s``
+    where ``s`` is the lag of the smooth fit of ``y_c`` behind ``fit_y``
+    (:func:`fit_shift`). Searched for predictions in
+    ``[-t_d - search, 2 t_d + search]``.
+
+    Returns
+    -------
+    (float, FitShift)
+        The effective prediction in seconds and the fit result (which holds
+        the gain error index).
+    """
+    d = float(delay_s)
+    m = search_frames * frame_s
+    fs = fit_shift(fit_y, t_s, y_c, -d - m, 2 * d + m, step_frames * frame_s, _wb=_wb)
+    return d - fs.shift_s, fs
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """Result of :func:`time_alignment`.
+
+    Attributes
+    ----------
+    shift_frames : float
+        The lag s (frames) of ``y_c`` behind ``y``: ``y_c(k) ~ y(k - s)``.
+    residual_index : float
+        Eq. (5.1) between ``y_c`` and the aligned ``y(k - s)``: the error left
+        once the phase error is removed (the gain distortion alone).
+    n : int
+        Samples compared.
+    """
+
+    shift_frames: float
+    residual_index: float
+    n: int
+
+
+def time_alignment(y_c, y, delay_frames, start, stop=None, search_frames=5, spline=None):
+    """Least-squares time alignment at sub-frame resolution:
+    ``s = argmin sum_i (y_c(i) - y(i - s))^2`` over samples ``start <= i < stop``.
+    ``s`` is searched at whole frames in ``[-n - search, 2n + search]``
+    (n = ``delay_frames``), then refined between the neighbours of the best
+    frame with a cubic spline of ``y``: on each frame interval the cost is a
+    degree-6 polynomial in the fractional shift, minimized exactly (roots of
+    its derivative).
+
+    Parameters
+    ----------
+    y_c, y : array_like
+        Compensated and undelayed signals over the whole run (same length).
+    delay_frames : float
+    start, stop : int
+        The evaluation window (indices); it is trimmed at the end so that
+        every candidate shift stays inside the record.
+    spline : scipy.interpolate.CubicSpline, optional
+        A precomputed spline of ``y`` over the sample index.
+
+    Returns
+    -------
+    Alignment
+    """
+    yc, yy = _pair(y_c, y)
+    n = yc.size
+    stop = n if stop is None else int(stop)
+    lo_m = int(math.floor(-delay_frames - search_frames))
+    hi_m = int(math.ceil(2 * delay_frames + search_frames))
+    i0 = max(int(start), hi_m + 1, 0)
+    i1 = min(stop, n + lo_m - 1) if lo_m < 0 else stop
+    if i1 - i0 < 10:
+        raise DataError(f"evaluation window too short for alignment ({i1 - i0} samples)")
+    target = yc[i0:i1]
+    fin = np.isfinite(target)
+    allfin = bool(fin.all()) and bool(np.all(np.isfinite(yy)))
+    ms = np.arange(lo_m, hi_m + 1)
+    costs = np.empty(ms.size)
+    for j, m in enumerate(ms):
+        d = target - yy[i0 - m:i1 - m]
+        if not allfin:
+            d = d[np.isfinite(d)]
+        costs[j] = d @ d
+    k = int(np.argmin(costs))
+    if spline is None:
+        spline = index_spline(yy)
+    m0 = int(ms[k])
+    best = (float(m0), float(costs[k]))
+    if allfin:
+        # exact minimum of the spline cost on the two frames around m0: on each
+        # one the cost is a degree-6 polynomial in the fractional shift
+        for m in (m0 - 1, m0):
+            u, c = _spline_cost_min(spline.c, target, i0, i1, m)
+            if c < best[1]:
+                best = (m + 1.0 - u, c)
+    else:
+        idx = np.arange(i0, i1, dtype=float)
+
+        def cost(s_frames):
+            d = target - spline(idx - s_frames)
+            d = d[np.isfinite(d)]
+            return float(d @ d)
+
+        res = minimize_scalar(cost, bounds=(m0 - 1.0, m0 + 1.0), method="bounded", options={"xatol": 1e-4})
+        if res.fun < best[1]:
+            best = (float(res.x), float(res.fun))
+    return Alignment(best[0], best[1], int(i1 - i0))
+
+
+def _spline_cost_min(c, target, i0, i1, m):
+    """min over u in [0, 1] of sum_i (target_i - Y(i - m - 1 + u))^2 with Y the
+    cubic spline of coefficients ``c`` (scipy's PPoly layout, highest power
+    first); i.e. the shift s = m + 1 - u. Returns ``(u, cost)``."""
+    j = np.arange(i0, i1) - m - 1
+    a3, a2, a1, a0 = c[0, j], c[1, j], c[2, j], c[3, j]
+    B = np.vstack([target - a0, -a1, -a2, -a3])  # residual = sum_p B_p u^p
+    G = B @ B.T
+    poly = np.zeros(7)
+    for p_ in range(4):
+        for q in range(4):
+            poly[p_ + q] += G[p_, q]
+    der = np.polynomial.polynomial.polyder(poly)
+    cand = [0.0, 1.0]
+    for r in np.polynomial.polynomial.polyroots(der):
+        if abs(r.imag) < 1e-9 and 0.0 < r.real < 1.0:
+            cand.append(float(r.real))
+    vals = np.polynomial.polynomial.polyval(np.array(cand), poly)
+    i = int(np.argmin(vals))
+    return cand[i], float(max(vals[i], 0.0))
+
+
+def index_spline(y):
+    """Cubic spline of ``y`` over the sample index (non-finite samples
+    interpolated linearly first), for :func:`time_alignment`."""
+    yf = np.asarray(y, dtype=float).copy()
+    bad = ~np.isfinite(yf)
+    if bad.any():
+        idx = np.arange(yf.size)
+        yf[bad] = np.interp(idx[bad], idx[~bad], yf[~bad])
+    return CubicSpline(np.arange(yf.size, dtype=float), yf)
+
+
+def effective_prediction_align(y_c, y, delay_frames, frame_s, start, stop=None, search_frames=5, spline=None):
+    """Effective prediction (s) by least-squares time alignment: ``t_d - s`` with
+    ``s`` from :func:`time_alignment`."""
+    a = time_alignment(y_c, y, delay_frames, start, stop, search_frames, spline)
+    return (delay_frames - a.shift_frames) * frame_s
+
+
+# ---------------------------------------------------------------------------
+# Spikes, Sec. 4.1
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SpikeStats:
+    """Spikes of a prediction by the criterion of Eq. (4.1).
+
+    Attributes
+    ----------
+    mu : float
+        Threshold.
+    count : int
+        Frames with ``r_d >= mu``.
+    events : int
+        Runs of consecutive such frames (distinct spikes).
+    max_ratio : float
+        Largest ``r_d`` in the window.
+    mean_excess : float
+        Mean of ``r_d - mu`` over the spike frames (0 without spikes).
+    """
+
+    mu: float
+    count: int
+    events: int
+    max_ratio: float
+    mean_excess: float
+
+
+def spike_ratio(y_p, y, reference="running"):
+    """``r_d(k) = |y_p(k) - y_p(k-1)| / md(k)``, Eq. (4.1), with
+    ``md(k) = max_{i<=k} |y(i) - y(i-1)|`` (``reference='running'``, as in
+    Eq. (4.1)) or the maximum over the whole record (``'global'``).
+    ``r_d(0) = 0``; frames where md is 0 get 0 (no motion yet)."""
+    yp, yy = _pair(y_p, y, ("y_p", "y"))
+    dp = np.abs(np.diff(yp, prepend=yp[:1]))
+    dy = np.abs(np.diff(yy, prepend=yy[:1]))
+    dy = np.where(np.isfinite(dy), dy, 0.0)
+    if reference == "running":
+        md = np.maximum.accumulate(dy)
+    elif reference == "global":
+        md = np.full(dy.shape, dy.max())
+    else:
+        raise DesignError(f"reference must be 'running' or 'global', got {reference!r}")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(md > 0, dp / md, 0.0)
+    return np.where(np.isfinite(r), r, 0.0)
+
+
+def spikes(y_p, y, mu=2.5, start=0, stop=None, reference="running"):
+    """Count and size the spikes of a prediction ``y_p`` of ``y`` (Sec. 4.1):
+    frames ``start <= k < stop`` where ``r_d = |dy_p| / md >= mu``, Eq. (4.1).
+
+    Returns
+    -------
+    SpikeStats
+    """
+    mu = float(mu)
+    if not mu > 0:
+        raise DesignError(f"mu must be > 0, got {mu!r}")
+    r = spike_ratio(y_p, y, reference)[int(start):stop]
+    hit = r >= mu
+    count = int(hit.sum())
+    events = int(np.count_nonzero(np.diff(np.concatenate(([0], hit.astype(np.int8)))) == 1))
+    return SpikeStats(
+        mu=mu,
+        count=count,
+        events=events,
+        max_ratio=float(r.max()) if r.size else 0.0,
+        mean_excess=float((r[hit] - mu).mean()) if count else 0.0,
+    )
+
+
+# ---------------------------------------------------------------------------
+# Spectra
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class FrequencyError:
+    """Gain and phase error of compensation against frequency, from the
+    cross-spectrum of ``y`` (input) and ``y_c`` (output):
+    ``H(f) = P_{y y_c}(f) / P_{y y}(f)``.
+
+    Attributes
+    ----------
+    f_hz : ndarray
+    gain : ndarray
+        ``|H|`` (1 = no gain error).
+    phase_deg : ndarray
+        ``angle(H)`` in degrees (0 = no phase error, negative = lag left over).
+    coherence : ndarray
+        Magnitude-squared coherence of y and y_c; values near 1 mark the
+        frequencies where gain and phase are trustworthy.
+    """
+
+    f_hz: np.ndarray
+    gain: np.ndarray
+    phase_deg: np.ndarray
+    coherence: np.ndarray
+
+    @property
+    def gain_db(self):
+        """``20 log10 |H|``."""
+        with np.errstate(divide="ignore"):
+            return 20 * np.log10(self.gain)
+
+    def to_pandas(self):
+        import pandas as pd
+
+        return pd.DataFrame(
+            {"f_hz": self.f_hz, "gain": self.gain, "gain_db": self.gain_db, "phase_deg": self.phase_deg,
+             "coherence": self.coherence}
+        )
+
+
+def _clean(x):
+    x = np.asarray(x, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(x)):
+        idx = np.arange(x.size)
+        ok = np.isfinite(x)
+        if not ok.any():
+            raise DataError("signal has no finite samples")
+        x = np.interp(idx, idx[ok], x[ok])
+    return x
+
+
+def _welch(signals, frame_s, nperseg):
+    """Welch spectra of several equal-length signals at once: Hann window, 50 %
+    overlap, linear detrend per segment, one-sided density scaling -- the
+    conventions of ``scipy.signal.welch``/``csd`` with those options (the
+    tests check equality), vectorized over segments.
+
+    Returns ``f_hz`` and the list of segment spectra ``X_i`` (segments x bins),
+    scaled so that ``mean(conj(X_i) X_j)`` is the cross-spectral density."""
+    n = signals[0].size
+    nper = int(min(nperseg, n))
+    step = nper - nper // 2
+    nseg = 1 + (n - nper) // step
+    idx = np.arange(nper)[None, :] + step * np.arange(nseg)[:, None]
+    win = _signal.get_window("hann", nper)
+    # least-squares line per segment, in closed form (x centred)
+    x = np.arange(nper) - (nper - 1) / 2.0
+    sxx = float(x @ x)
+    fs = 1.0 / frame_s
+    scale = np.sqrt(1.0 / (fs * float(win @ win)))
+    out = []
+    for s in signals:
+        seg = s[idx]
+        seg = seg - seg.mean(axis=1, keepdims=True) - np.outer((seg @ x) / sxx, x)
+        out.append(np.fft.rfft(seg * win, axis=1) * scale)
+    f = np.fft.rfftfreq(nper, frame_s)
+    return f, out
+
+
+def _density(X, Y, nper):
+    p = np.mean(np.conj(X) * Y, axis=0)
+    # one-sided: double all bins but DC (and Nyquist for even nper)
+    if nper % 2:
+        p[1:] *= 2
+    else:
+        p[1:-1] *= 2
+    return p
+
+
+def frequency_error(y_c, y, frame_s, nperseg=512):
+    """Gain and phase error against frequency (Welch cross-spectra with a
+    Hann window, 50 % overlap, linear detrend), with coherence:
+    ``H = P_{y y_c} / P_{y y}``, ``C = |P_{y y_c}|^2 / (P_{y y} P_{y_c y_c})``
+    (equal to ``scipy.signal.csd``/``coherence`` with the same options).
+
+    Parameters
+    ----------
+    y_c, y : array_like
+        Compensated and undelayed signals over the evaluation window.
+    frame_s : float
+    nperseg : int, optional
+        Segment length (default 512, clipped to the signal length).
+
+    Returns
+    -------
+    FrequencyError
+    """
+    yc, yy = _pair(y_c, y)
+    yc, yy = _clean(yc), _clean(yy)
+    nper = int(min(nperseg, yy.size))
+    f, (Y, C) = _welch([yy, yc], frame_s, nper)
+    pyy = _density(Y, Y, nper).real
+    pcc = _density(C, C, nper).real
+    pyc = _density(Y, C, nper)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = pyc / pyy
+        coh = np.abs(pyc) ** 2 / (pyy * pcc)
+    return FrequencyError(
+        f_hz=f, gain=np.abs(h), phase_deg=np.degrees(np.angle(h)), coherence=np.nan_to_num(coh, nan=0.0)
+    )
+
+
+def psd(x, frame_s, nperseg=512):
+    """One-sided Welch power spectral density (Hann, 50 % overlap, linear
+    detrend; as ``scipy.signal.welch`` with those options). Returns
+    ``(f_hz, P)`` with P in units^2/Hz."""
+    x = _clean(x)
+    nper = int(min(nperseg, x.size))
+    f, (X,) = _welch([x], frame_s, nper)
+    return f, _density(X, X, nper).real
+
+
+def band_power(f_hz, p, band_hz):
+    """Integral of a PSD over ``band_hz = (f_lo, f_hi)`` by the trapezoidal rule
+    (the band's edges interpolated), in units^2."""
+    f = np.asarray(f_hz, dtype=float)
+    p = np.asarray(p, dtype=float)
+    lo, hi = (float(b) for b in band_hz)
+    if not lo < hi:
+        raise DesignError(f"band_hz must be (low, high) with low < high, got {band_hz!r}")
+    lo, hi = max(lo, f[0]), min(hi, f[-1])
+    if not lo < hi:
+        return 0.0
+    inside = (f > lo) & (f < hi)
+    ff = np.concatenate(([lo], f[inside], [hi]))
+    pp = np.concatenate(([np.interp(lo, f, p)], p[inside], [np.interp(hi, f, p)]))
+    return float(np.trapezoid(pp, ff)) if hasattr(np, "trapezoid") else float(np.trapz(pp, ff))
+
+
+def peak_frequency(f_hz, p, band_hz=None, skip_dc=True):
+    """Frequency (Hz) of the highest PSD value (within ``band_hz`` if given;
+    the DC bin skipped by default)."""
+    f = np.asarray(f_hz, dtype=float)
+    p = np.asarray(p, dtype=float)
+    ok = np.ones(f.size, bool)
+    if skip_dc:
+        ok &= f > 0
+    if band_hz is not None:
+        ok &= (f >= band_hz[0]) & (f <= band_hz[1])
+    if not ok.any():
+        raise DataError("no PSD bins in the band")
+    idx = np.flatnonzero(ok)
+    return float(f[idx[np.argmax(p[idx])]])

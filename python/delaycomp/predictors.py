@@ -1,0 +1,316 @@
+"""The predictors of the offline evaluation by name: a registry of factories
+``(frame_s, delay_frames, run, options) -> filter`` and the non-causal
+least-squares "oracle" that bounds each family."""
+
+import importlib
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import filters as _filters
+from .errors import DesignError
+
+__all__ = [
+    "PredictorSpec",
+    "PredictorUnavailable",
+    "REGISTRY",
+    "names",
+    "get",
+    "make",
+    "available",
+    "default_reference_model",
+    "oracle_velocity_coefficients",
+    "oracle_state_coefficients",
+    "LinearCombination",
+    "FORMAT_REFERENCE_MODELS",
+    "MCFARLAND_W0_RAD_S",
+]
+
+#: McFarland's pass-band edge: 3 Hz, the value that reproduces the report's
+#: coefficients (Sec. 3.2, Table 4.1; ``../shared/report/NOTES.md``).
+MCFARLAND_W0_RAD_S = 6 * math.pi
+
+#: Spike-reduction threshold of Eq. (4.1), the report's value up to 200 ms.
+SPIKE_MU = 2.5
+
+#: The plant of a recording format, used as the state-space predictor's
+#: reference model when the user gives none.
+FORMAT_REFERENCE_MODELS = {"cphs2017": "cphs2017-plant"}
+
+
+class PredictorUnavailable(DesignError):
+    """A predictor's implementation is missing (not built yet) or cannot be
+    built for this run (e.g. no reference model, no ``u`` signal)."""
+
+
+class LinearCombination:
+    """Offline predictor ``y_p(k) = sum_j c_j s_j(k)`` over named signals, for
+    the state-family oracle. Same ``inputs``/``process`` protocol as the core
+    filters; non-finite samples are held at the last finite value."""
+
+    def __init__(self, inputs, coef, target_offset=None):
+        self.inputs = tuple(inputs)
+        self.coef = np.asarray(coef, dtype=float)
+        self._offset = target_offset
+
+    def process(self, *signals):
+        X = np.column_stack([_hold(np.asarray(s, dtype=float)) for s in signals])
+        return X @ self.coef
+
+    def reset(self):
+        pass
+
+    def __repr__(self):
+        return f"LinearCombination(inputs={self.inputs}, coef={np.round(self.coef, 6).tolist()})"
+
+
+def _hold(x):
+    bad = ~np.isfinite(x)
+    if not bad.any():
+        return x
+    x = x.copy()
+    idx = np.where(~bad, np.arange(x.size), 0)
+    np.maximum.accumulate(idx, out=idx)
+    x = x[idx]
+    x[~np.isfinite(x)] = 0.0
+    return x
+
+
+@dataclass(frozen=True)
+class PredictorSpec:
+    """One entry of the registry.
+
+    Attributes
+    ----------
+    name : str
+    family : str
+        ``'none'``, ``'velocity'`` (y plus a weighted velocity history: the
+        extrapolator, McFarland and the adaptive predictors), ``'state'``
+        (state-space). Each family's oracle is the limit shown beside it.
+    description : str
+    factory : callable
+        ``factory(frame_s, delay_frames, run, options) -> filter``.
+    causal : bool
+        False for the oracles (fitted on the run itself).
+    """
+
+    name: str
+    family: str
+    description: str
+    factory: object = field(repr=False)
+    causal: bool = True
+
+
+def _td(frame_s, delay_frames):
+    return float(delay_frames) * float(frame_s)
+
+
+def _none(frame_s, n, run, options):
+    return _filters.DelayLine(0)
+
+
+def _extrapolator(frame_s, n, run, options):
+    return _filters.Extrapolator(_td(frame_s, n))
+
+
+def _mcfarland(frame_s, n, run, options):
+    w0 = float(options.get("w0_rad_s", MCFARLAND_W0_RAD_S))
+    return _filters.McFarland.sinusoidal(_td(frame_s, n), frame_s, w0_rad_s=w0)
+
+
+def _mcfarland_sr(frame_s, n, run, options):
+    mu = float(options.get("mu", SPIKE_MU))
+    return _filters.SpikeReduction(_mcfarland(frame_s, n, run, options), mu=mu)
+
+
+def _adaptive(algorithm):
+    def factory(frame_s, n, run, options):
+        cls = getattr(_filters, "AdaptivePredictor", None)
+        if cls is None:
+            raise PredictorUnavailable(
+                f"adaptive predictor {algorithm!r} is not available: delaycomp.filters.AdaptivePredictor does not exist yet"
+            )
+        if float(n) != int(n):
+            raise PredictorUnavailable(f"adaptive predictors need a whole number of delay frames, got {n}")
+        # options["adaptive"]: {algorithm: {option: value}} (names with '_' or '-')
+        per = options.get("adaptive") or {}
+        opts = dict(per.get(algorithm) or per.get(algorithm.replace("_", "-")) or {})
+        taps = int(opts.pop("taps", options.get("taps", 3)))
+        return cls(algorithm, int(n), taps=taps, **opts)
+
+    return factory
+
+
+def default_reference_model(run, options=None):
+    """The state-space reference model for a run: ``options['reference_model']``
+    (a name or file), else the run's ``meta['reference_model']``, else the
+    plant of its format (:data:`FORMAT_REFERENCE_MODELS`), else None."""
+    options = options or {}
+    if options.get("reference_model"):
+        return options["reference_model"]
+    meta = getattr(run, "meta", {}) or {}
+    if meta.get("reference_model"):
+        return meta["reference_model"]
+    return FORMAT_REFERENCE_MODELS.get(meta.get("format"))
+
+
+def _statespace(frame_s, n, run, options):
+    ref = default_reference_model(run, options)
+    if ref is None:
+        raise PredictorUnavailable(
+            "state-space predictor needs a reference model: give --reference-model NAME|FILE "
+            "(or reference_model in the run's metadata)"
+        )
+    try:
+        ss = importlib.import_module("delaycomp.statespace")
+    except ImportError:
+        raise PredictorUnavailable("state-space predictor is not available: delaycomp.statespace does not exist yet") from None
+    td = _td(frame_s, n)
+    opts = dict(options["statespace"]) if isinstance(options.get("statespace"), dict) else {}
+    fn = getattr(ss, "reference_model_predictor", None)
+    if fn is not None:
+        # accepts a RefModel, a library name or a JSON file (delaycomp.refmodels.load)
+        return fn(ref, td, frame_s=frame_s, **opts).to_filter()
+    raise PredictorUnavailable("state-space predictor: delaycomp.statespace has no reference-model design function")
+
+
+def _velocity_regressors(run, taps):
+    dy = _hold(np.asarray(run.dy, dtype=float))
+    J = np.empty((dy.size, taps))
+    for i in range(taps):
+        # history primed with the first sample, as the core filters do
+        J[i:, i] = dy[: dy.size - i]
+        J[:i, i] = dy[0]
+    return J
+
+
+def _fit_rows(nsamp, n, start):
+    """Rows j whose target y(j + n) lies in the evaluation window [start, N)."""
+    j0 = max(int(start) - int(n), 0)
+    return np.arange(j0, nsamp - int(n))
+
+
+def oracle_velocity_coefficients(run, delay_frames, taps=3, start=0):
+    """Least-squares optimal fixed coefficients of the velocity-history
+    predictor ``y_p(k) = y(k) + sum_{i<taps} theta_i v(k-i)`` (Eqs.
+    (4.10)-(4.12) with the causal pairing of ``../shared/report/NOTES.md``),
+    fitted NON-causally on the whole run: ``min sum_j (y_p(j) - y(j+n))^2``
+    over the rows whose target ``y(j+n)`` falls at or after ``start``, which is
+    exactly the error index of Eq. (5.1) over the evaluation window. No fixed
+    3-velocity predictor can have a lower E on this run: it is the family's
+    limit, not a usable predictor.
+
+    Returns
+    -------
+    ndarray
+        ``theta`` (seconds), length ``taps``.
+    """
+    n = int(delay_frames)
+    if n != delay_frames:
+        raise DesignError(f"delay_frames must be whole for the oracle, got {delay_frames!r}")
+    y = _hold(np.asarray(run.y, dtype=float))
+    J = _velocity_regressors(run, int(taps))
+    rows = _fit_rows(y.size, n, start)
+    target = y[rows + n] - y[rows]
+    theta, *_ = np.linalg.lstsq(J[rows], target, rcond=None)
+    return theta
+
+
+def oracle_state_coefficients(run, delay_frames, start=0):
+    """Least-squares optimal fixed coefficients of the state-family predictor
+    ``y_p = c0 y + c1 y' + c2 y'' + c3 u + c4 integral(u)`` (the coefficient
+    form of Eq. (4.42)), fitted non-causally like
+    :func:`oracle_velocity_coefficients`. Needs ``ddy`` and ``u``.
+
+    Returns
+    -------
+    (tuple of str, ndarray)
+        The signal names and the coefficients.
+    """
+    n = int(delay_frames)
+    if run.ddy is None or run.u is None:
+        raise PredictorUnavailable("the state-family oracle needs ddy and u in the run")
+    y = _hold(np.asarray(run.y, dtype=float))
+    iu = _integral_u(run)
+    X = np.column_stack([y, _hold(run.dy), _hold(run.ddy), _hold(run.u), iu])
+    rows = _fit_rows(y.size, n, start)
+    c, *_ = np.linalg.lstsq(X[rows], y[rows + n], rcond=None)
+    return ("y", "dy", "ddy", "u", "iu"), c
+
+
+def _integral_u(run):
+    u = _hold(np.asarray(run.u, dtype=float))
+    # trapezoidal running integral from 0, causal
+    return np.concatenate(([0.0], np.cumsum(0.5 * (u[1:] + u[:-1]) * run.frame_s)))
+
+
+def _oracle(frame_s, n, run, options):
+    if run is None:
+        raise PredictorUnavailable("the oracle is fitted on the run and needs it")
+    theta = oracle_velocity_coefficients(run, n, taps=int(options.get("taps", 3)), start=int(options.get("start", 0)))
+    return _filters.McFarland(theta, oracle=True)
+
+
+def _oracle_state(frame_s, n, run, options):
+    if run is None:
+        raise PredictorUnavailable("the oracle is fitted on the run and needs it")
+    names_, c = oracle_state_coefficients(run, n, start=int(options.get("start", 0)))
+    f = LinearCombination(("y", "dy", "ddy", "u", "iu"), c)
+    return f
+
+
+REGISTRY = {
+    s.name: s
+    for s in [
+        PredictorSpec("none", "none", "no compensation (the delayed signal itself)", _none),
+        PredictorSpec("extrapolator", "velocity", "y + t_d y', Eq. (3.17)", _extrapolator),
+        PredictorSpec("mcfarland", "velocity", "McFarland, sinusoidal tuning w0 = 6 pi rad/s, Eqs. (3.11), (3.14)-(3.16)", _mcfarland),
+        PredictorSpec("mcfarland-sr", "velocity", "McFarland with spike reduction mu = 2.5, Eqs. (4.1)-(4.2)", _mcfarland_sr),
+        PredictorSpec("rls", "velocity", "adaptive, recursive least squares, Eqs. (4.14)-(4.16)", _adaptive("rls")),
+        PredictorSpec("rls-forgetting", "velocity", "adaptive, RLS with forgetting, Eqs. (4.20)-(4.21)", _adaptive("rls_forgetting")),
+        PredictorSpec("kaczmarz", "velocity", "adaptive, Kaczmarz projection, Eq. (4.22)", _adaptive("kaczmarz")),
+        PredictorSpec("sa", "velocity", "adaptive, stochastic approximation, Eq. (4.23)", _adaptive("sa")),
+        PredictorSpec("sa-forgetting", "velocity", "adaptive, stochastic approximation with forgetting, Eq. (4.27)", _adaptive("sa_forgetting")),
+        PredictorSpec("lms", "velocity", "adaptive, least mean squares, Eq. (4.24)", _adaptive("lms")),
+        PredictorSpec("state-space", "state", "reference-model state-space predictor, Sec. 4.5, Eq. (4.42)", _statespace),
+        PredictorSpec("oracle", "velocity", "LIMIT: least-squares optimal fixed 3-velocity coefficients fitted non-causally on the run", _oracle, causal=False),
+        PredictorSpec("oracle-state", "state", "LIMIT: least-squares optimal fixed c0..c4 on y, y', y'', u, integral u, fitted non-causally", _oracle_state, causal=False),
+    ]
+}
+
+
+def names():
+    """All registered predictor names, in table order."""
+    return list(REGISTRY)
+
+
+def get(name):
+    """The :class:`PredictorSpec` called ``name``."""
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise DesignError(f"unknown predictor {name!r}; known: {', '.join(REGISTRY)}") from None
+
+
+def make(name, frame_s, delay_frames, run=None, options=None):
+    """Build predictor ``name`` for a frame and a delay of ``delay_frames``.
+
+    Raises
+    ------
+    PredictorUnavailable
+        If its implementation or an input it needs is missing.
+    """
+    return get(name).factory(float(frame_s), delay_frames, run, dict(options or {}))
+
+
+def available(name, frame_s=1 / 60, delay_frames=3, run=None, options=None):
+    """``(True, '')`` if predictor ``name`` can be built, else ``(False, reason)``."""
+    spec = get(name)
+    if not spec.causal and run is None:
+        return True, ""
+    try:
+        spec.factory(float(frame_s), delay_frames, run, dict(options or {}))
+    except PredictorUnavailable as e:
+        return False, str(e)
+    return True, ""
