@@ -39,7 +39,7 @@ typedef enum dc_status {
     DC_JSON = 3,              /**< the JSON text does not parse */
     DC_INVALID_PARAMETER = 4, /**< a design parameter, kind or version is invalid */
     DC_SHAPE = 5,             /**< a buffer length does not match the filter */
-    DC_BUFFER_TOO_SMALL = 6,  /**< a caller-supplied text buffer is too small */
+    DC_BUFFER_TOO_SMALL = 6,  /**< a caller-supplied (text or value) buffer is too small */
     DC_INTERNAL = 7           /**< internal error; free the handle */
 } dc_status;
 

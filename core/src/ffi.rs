@@ -29,7 +29,7 @@ pub enum DcStatus {
     InvalidParameter = 4,
     /// A buffer length does not match the filter.
     Shape = 5,
-    /// A caller-supplied text buffer is too small.
+    /// A caller-supplied (text or value) buffer is too small.
     BufferTooSmall = 6,
     /// An internal error (a caught panic); the handle should be freed.
     Internal = 7,
@@ -266,6 +266,78 @@ pub unsafe extern "C" fn dc_filter_to_json(
     })
 }
 
+/// Copy `n` values to `out` under the BufferTooSmall protocol of `dc_filter_to_json`.
+unsafe fn write_values(vals: &[f64], out: *mut f64, len: usize, needed: *mut usize) -> DcStatus {
+    if !needed.is_null() {
+        *needed = vals.len();
+    }
+    if vals.is_empty() {
+        return DcStatus::Ok;
+    }
+    if out.is_null() || len < vals.len() {
+        return DcStatus::BufferTooSmall;
+    }
+    std::ptr::copy_nonoverlapping(vals.as_ptr(), out, vals.len());
+    DcStatus::Ok
+}
+
+/// The current coefficients of channel `channel` (0-based): theta of an
+/// `adaptive` filter after the last frame (`theta[i]` multiplies v(k-i), in
+/// seconds), b of `mcfarland`/`extrapolator`, c0..c4 of `state_space_coeff`;
+/// none (0 values) for other kinds. `*needed` (if not NULL) receives the
+/// number of values; with a NULL or too small `out` the call returns
+/// `BufferTooSmall` and writes nothing. A channel out of range gives
+/// `InvalidParameter`.
+///
+/// # Safety
+/// `f` a live handle; `out` NULL or writable for `len` doubles; `needed` NULL or valid.
+#[no_mangle]
+pub unsafe extern "C" fn dc_filter_coefficients(
+    f: *const DcFilter,
+    channel: usize,
+    out: *mut f64,
+    len: usize,
+    needed: *mut usize,
+) -> DcStatus {
+    guard(|| {
+        if f.is_null() {
+            return DcStatus::NullPointer;
+        }
+        match (*f).0.coefficients(channel) {
+            Ok(c) => write_values(c, out, len, needed),
+            Err(e) => status_of(&e),
+        }
+    })
+}
+
+/// The covariance P of an `adaptive` filter's channel `channel`: m*m values
+/// row-major for `rls`/`rls_forgetting`, 1 (the scalar P) for
+/// `sa`/`sa_forgetting`, 0 values otherwise. Same buffer protocol as
+/// `dc_filter_coefficients`.
+///
+/// # Safety
+/// `f` a live handle; `out` NULL or writable for `len` doubles; `needed` NULL or valid.
+#[no_mangle]
+pub unsafe extern "C" fn dc_filter_covariance(
+    f: *const DcFilter,
+    channel: usize,
+    out: *mut f64,
+    len: usize,
+    needed: *mut usize,
+) -> DcStatus {
+    guard(|| {
+        if f.is_null() {
+            return DcStatus::NullPointer;
+        }
+        let filt = &(*f).0;
+        let mut buf = [0.0; crate::velocity::MAX_TAPS * crate::velocity::MAX_TAPS];
+        match filt.covariance(channel, &mut buf) {
+            Ok(n) => write_values(&buf[..n], out, len, needed),
+            Err(e) => status_of(&e),
+        }
+    })
+}
+
 /// A static description of a status code.
 #[no_mangle]
 pub extern "C" fn dc_status_str(s: DcStatus) -> *const c_char {
@@ -286,4 +358,57 @@ pub extern "C" fn dc_status_str(s: DcStatus) -> *const c_char {
 #[no_mangle]
 pub extern "C" fn dc_version() -> *const c_char {
     concat!(env!("CARGO_PKG_VERSION"), "\0").as_ptr() as *const c_char
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::ffi::CString;
+
+    fn new(json: &str) -> *mut DcFilter {
+        let j = CString::new(json).unwrap();
+        let mut f: *mut DcFilter = std::ptr::null_mut();
+        let st = unsafe { dc_filter_new(j.as_ptr(), 1, &mut f, std::ptr::null_mut(), 0) };
+        assert_eq!(st, DcStatus::Ok);
+        f
+    }
+
+    #[test]
+    fn coefficients_and_covariance_follow_the_buffer_protocol() {
+        let f = new(r#"{"kind":"adaptive","algorithm":"rls","delay_frames":2}"#);
+        unsafe {
+            for k in 0..50 {
+                let t = k as f64 * 0.1;
+                let mut o = [0.0];
+                assert_eq!(dc_filter_step(f, [t.sin(), t.cos()].as_ptr(), 2, o.as_mut_ptr(), 1), DcStatus::Ok);
+            }
+            let mut needed = 0usize;
+            assert_eq!(dc_filter_coefficients(f, 0, std::ptr::null_mut(), 0, &mut needed), DcStatus::BufferTooSmall);
+            assert_eq!(needed, 3);
+            let mut small = [7.0; 2];
+            assert_eq!(dc_filter_coefficients(f, 0, small.as_mut_ptr(), 2, &mut needed), DcStatus::BufferTooSmall);
+            assert_eq!(small, [7.0; 2]); // no partial success
+            let mut th = [0.0; 3];
+            assert_eq!(dc_filter_coefficients(f, 0, th.as_mut_ptr(), 3, &mut needed), DcStatus::Ok);
+            assert_eq!(&th[..], (*f).0.coefficients(0).unwrap());
+            assert!(th.iter().any(|x| *x != 0.0));
+            assert_eq!(dc_filter_coefficients(f, 1, th.as_mut_ptr(), 3, &mut needed), DcStatus::InvalidParameter);
+            let mut p = [0.0; 9];
+            assert_eq!(dc_filter_covariance(f, 0, p.as_mut_ptr(), 9, &mut needed), DcStatus::Ok);
+            assert_eq!(needed, 9);
+            assert_eq!(p[1], p[3]);
+            assert_eq!(dc_filter_coefficients(std::ptr::null(), 0, th.as_mut_ptr(), 3, &mut needed), DcStatus::NullPointer);
+            dc_filter_free(f);
+        }
+        // A kind without coefficients reports none, successfully.
+        let d = new(r#"{"kind":"delay_line","frames":2}"#);
+        unsafe {
+            let mut needed = 99usize;
+            assert_eq!(dc_filter_coefficients(d, 0, std::ptr::null_mut(), 0, &mut needed), DcStatus::Ok);
+            assert_eq!(needed, 0);
+            assert_eq!(dc_filter_covariance(d, 0, std::ptr::null_mut(), 0, &mut needed), DcStatus::Ok);
+            assert_eq!(needed, 0);
+            dc_filter_free(d);
+        }
+    }
 }

@@ -97,6 +97,41 @@ impl Filter {
         self.channels.iter().map(|c| c.stage.spikes()).sum()
     }
 
+    fn channel(&self, channel: usize) -> Result<&Channel> {
+        self.channels.get(channel).ok_or_else(|| {
+            Error::param("channel", format!("must be in 0..{}, got {channel}", self.channels.len()))
+        })
+    }
+
+    /// Current coefficients of `channel`: theta of an adaptive predictor (after
+    /// the last frame), b of a McFarland, c0..c4 of `state_space_coeff`; empty
+    /// for kinds without coefficients (see [`Stage::coefficients`]).
+    pub fn coefficients(&self, channel: usize) -> Result<&[f64]> {
+        Ok(self.channel(channel)?.stage.coefficients())
+    }
+
+    /// Number of coefficients [`Filter::coefficients`] returns (same for every channel).
+    pub fn n_coefficients(&self) -> usize {
+        self.channels[0].stage.coefficients().len()
+    }
+
+    /// Length of the covariance [`Filter::covariance`] writes: m*m for RLS,
+    /// 1 for stochastic approximation, 0 otherwise.
+    pub fn covariance_len(&self) -> usize {
+        self.channels[0].stage.covariance_len()
+    }
+
+    /// Write the adaptive predictor's covariance P of `channel` (row-major) into
+    /// `out`, which must hold [`Filter::covariance_len`] values.
+    pub fn covariance(&self, channel: usize, out: &mut [f64]) -> Result<usize> {
+        let ch = self.channel(channel)?;
+        let n = ch.stage.covariance_len();
+        if out.len() < n {
+            return Err(Error::Shape(format!("covariance has {n} values, buffer holds {}", out.len())));
+        }
+        Ok(ch.stage.covariance(out))
+    }
+
     /// Forget all history of every channel.
     pub fn reset(&mut self) {
         for c in &mut self.channels {
@@ -151,7 +186,7 @@ impl Filter {
             return Err(Error::Shape(format!("process needs {ni} signal(s) {:?}, got {}", self.inputs, signals.len())));
         }
         let len = out.len();
-        if len % nc != 0 {
+        if !len.is_multiple_of(nc) {
             return Err(Error::Shape(format!("output length {len} is not a multiple of {nc} channel(s)")));
         }
         for (i, s) in signals.iter().enumerate() {
@@ -168,6 +203,49 @@ impl Filter {
             for (c, ch) in self.channels.iter_mut().enumerate() {
                 let idx = k * nc + c;
                 out[idx] = Self::step_channel(ch, &mut self.nonfinite, signals.iter().map(|s| s[idx]));
+            }
+        }
+        Ok(())
+    }
+
+    /// [`Filter::process`] that also records the coefficients after every
+    /// frame: `history[(k * channels + ch) * n_coef + i]` is coefficient `i` of
+    /// channel `ch` after frame `k` (`n_coef` = [`Filter::n_coefficients`]),
+    /// i.e. the theta that produced `out[k * channels + ch]`.
+    pub fn process_with_coefficients(&mut self, signals: &[&[f64]], out: &mut [f64], history: &mut [f64]) -> Result<()> {
+        let nc = self.channels.len();
+        let ncoef = self.n_coefficients();
+        if history.len() != out.len() * ncoef {
+            return Err(Error::Shape(format!(
+                "coefficient history needs {} values ({} outputs x {ncoef} coefficients), got {}",
+                out.len() * ncoef,
+                out.len(),
+                history.len()
+            )));
+        }
+        if ncoef == 0 {
+            return self.process(signals, out);
+        }
+        // Validate shapes once through `process` on an empty prefix is not
+        // possible; check here as `process` does.
+        let ni = self.inputs.len();
+        if signals.len() != ni {
+            return Err(Error::Shape(format!("process needs {ni} signal(s) {:?}, got {}", self.inputs, signals.len())));
+        }
+        let len = out.len();
+        if !len.is_multiple_of(nc) {
+            return Err(Error::Shape(format!("output length {len} is not a multiple of {nc} channel(s)")));
+        }
+        for (i, s) in signals.iter().enumerate() {
+            if s.len() != len {
+                return Err(Error::Shape(format!("signal '{}' has {} values, the output {len}", self.inputs[i], s.len())));
+            }
+        }
+        for k in 0..len / nc {
+            for (c, ch) in self.channels.iter_mut().enumerate() {
+                let idx = k * nc + c;
+                out[idx] = Self::step_channel(ch, &mut self.nonfinite, signals.iter().map(|s| s[idx]));
+                history[idx * ncoef..(idx + 1) * ncoef].copy_from_slice(ch.stage.coefficients());
             }
         }
         Ok(())
@@ -204,6 +282,32 @@ mod tests {
         f.process(&[&x], &mut out).unwrap();
         assert_eq!(out, [1.0, 1.0, 1.0, 3.0]);
         assert_eq!(f.nonfinite_count(), 2);
+    }
+
+    #[test]
+    fn coefficient_history_matches_stepping() {
+        let design = r#"{"kind":"adaptive","algorithm":"rls","delay_frames":3}"#;
+        let mut a = Filter::from_json(design, 2).unwrap();
+        let mut b = Filter::from_json(design, 2).unwrap();
+        let n = 40;
+        let y: Vec<f64> = (0..2 * n).map(|i| (i as f64 * 0.05).sin()).collect();
+        let v: Vec<f64> = (0..2 * n).map(|i| (i as f64 * 0.05).cos()).collect();
+        let mut out = vec![0.0; 2 * n];
+        let mut hist = vec![0.0; 2 * n * 3];
+        a.process_with_coefficients(&[&y, &v], &mut out, &mut hist).unwrap();
+        for k in 0..n {
+            let mut o = [0.0; 2];
+            b.step(&[y[2 * k], v[2 * k], y[2 * k + 1], v[2 * k + 1]], &mut o).unwrap();
+            assert_eq!(o[1], out[2 * k + 1]);
+            assert_eq!(b.coefficients(1).unwrap(), &hist[(2 * k + 1) * 3..(2 * k + 2) * 3]);
+        }
+        assert!(a.coefficients(2).is_err());
+        assert_eq!(a.covariance_len(), 9);
+        let mut p = [0.0; 9];
+        assert_eq!(a.covariance(0, &mut p).unwrap(), 9);
+        assert!(a.covariance(0, &mut [0.0; 2]).is_err());
+        let mut bad = vec![0.0; 5];
+        assert!(a.process_with_coefficients(&[&y, &v], &mut out, &mut bad).is_err());
     }
 
     #[test]

@@ -8,6 +8,7 @@
 //!
 //! Equation numbers refer to the report.
 
+pub mod adaptive;
 pub mod delay;
 pub mod error;
 pub mod ffi;
@@ -16,6 +17,7 @@ pub mod iir;
 pub mod spec;
 pub mod spike;
 pub mod stage;
+pub mod statespace;
 pub mod velocity;
 
 #[cfg(feature = "python")]

@@ -92,6 +92,74 @@ impl PyFilter {
         Ok(out.into_pyarray(py).reshape(shape)?)
     }
 
+    /// Like `process`, and also the coefficients after every frame: returns
+    /// `(out, history)` with history of shape `shape + (n_coefficients,)`.
+    fn process_history<'py>(
+        &mut self,
+        py: Python<'py>,
+        signals: Vec<PyReadonlyArrayDyn<'py, f64>>,
+    ) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
+        let ni = self.inner.inputs().len();
+        if signals.len() != ni {
+            return Err(PyValueError::new_err(format!(
+                "process needs {ni} signal(s) {:?}, got {}",
+                self.inner.inputs(),
+                signals.len()
+            )));
+        }
+        let shape: Vec<usize> = signals[0].shape().to_vec();
+        let mut slices: Vec<&[f64]> = Vec::with_capacity(ni);
+        for (i, s) in signals.iter().enumerate() {
+            if s.shape() != shape.as_slice() {
+                return Err(PyValueError::new_err(format!(
+                    "signal '{}' has shape {:?}, signal '{}' {:?}",
+                    self.inner.inputs()[i],
+                    s.shape(),
+                    self.inner.inputs()[0],
+                    shape
+                )));
+            }
+            slices.push(s.as_slice()?);
+        }
+        let nc = self.inner.channels();
+        match shape.len() {
+            1 if nc == 1 => {}
+            2 if shape[1] == nc => {}
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "signals of shape {shape:?} do not fit a filter of {nc} channel(s): use (n,) for one channel or (n, {nc})"
+                )))
+            }
+        }
+        let total: usize = shape.iter().product();
+        let ncoef = self.inner.n_coefficients();
+        let inner = &mut self.inner;
+        let res = py.allow_threads(|| {
+            let mut out = vec![0.0; total];
+            let mut hist = vec![0.0; total * ncoef];
+            inner.process_with_coefficients(&slices, &mut out, &mut hist).map(|_| (out, hist))
+        });
+        let (out, hist) = res.map_err(to_py)?;
+        let mut hshape = shape.clone();
+        hshape.push(ncoef);
+        Ok((out.into_pyarray(py).reshape(shape)?, hist.into_pyarray(py).reshape(hshape)?))
+    }
+
+    /// Current coefficients of `channel` (see `Filter::coefficients` in Rust).
+    #[pyo3(signature = (channel = 0))]
+    fn coefficients(&self, channel: usize) -> PyResult<Vec<f64>> {
+        Ok(self.inner.coefficients(channel).map_err(to_py)?.to_vec())
+    }
+
+    /// Covariance P of an adaptive predictor's `channel`, flattened row-major
+    /// (m*m for RLS, 1 for SA, empty otherwise).
+    #[pyo3(signature = (channel = 0))]
+    fn covariance(&self, channel: usize) -> PyResult<Vec<f64>> {
+        let mut buf = vec![0.0; self.inner.covariance_len()];
+        self.inner.covariance(channel, &mut buf).map_err(to_py)?;
+        Ok(buf)
+    }
+
     /// Forget all history.
     fn reset(&mut self) {
         self.inner.reset();

@@ -21,10 +21,40 @@
 //! | `extrapolator` | `delay_s` | |
 //! | `mcfarland` | `b` (seconds, 1..16 taps) | |
 //! | `spike_reduction` | `inner` (a design) | `mu` (default 2.5) |
+//! | `adaptive` | `algorithm`, `delay_frames` (integer >= 1) | `taps` (default 3, max 16), `options` (below) |
+//! | `state_space_coeff` | `c` (5 numbers), `frame_s` (> 0) | `integral_u_weight` (1), `integral_y_weight` (0), `integral_init` (0) |
+//! | `state_space` | `phi` (n x n, n <= 8), `psi_b` (n), `c_out` (n), `state_map` (n x 5), `frame_s` | as `state_space_coeff` |
+//!
+//! Inputs: delays take `x`; lead/lag `y`; `extrapolator`, `mcfarland` and
+//! `adaptive` take `y, dy`; `state_space_coeff` and `state_space` take
+//! `y, dy, ddy, u` and form the regressors `r = [y, dy, ddy, u, I]`, with `I`
+//! the trapezoidal integral of `integral_u_weight * u + integral_y_weight * y`
+//! starting at `integral_init` ([`crate::statespace`]).
+//!
+//! `adaptive` algorithms (Eqs. (4.14)-(4.28), [`crate::adaptive`]): `rls`,
+//! `rls_forgetting`, `kaczmarz`, `sa`, `sa_forgetting`, `lms`,
+//! `robbins_monro`. `options` keys and defaults (a key that does not apply to
+//! the algorithm is an error naming it):
+//!
+//! | option | algorithms | default | meaning |
+//! |---|---|---|---|
+//! | `lambda` | `rls_forgetting`, `sa_forgetting` | 0.99 | forgetting factor in (0, 1] |
+//! | `delta` | `rls*`, `sa*` | 1e-3 | P(0) = I/delta |
+//! | `p_max` | `rls*`, `sa*` | m/delta (RLS, cap on trace P), 1/delta (SA, cap on P) | covariance cap against wind-up |
+//! | `mu` | `lms` | 0.05 | gain 1/gamma of Eq. (4.24) |
+//! | `relaxation` | `kaczmarz` | 1 | step in (0, 2) |
+//! | `regularizer` | `kaczmarz` | 1e-9 | added to j^T j |
+//! | `gain_a`, `gain_b`, `gain_c` | `robbins_monro` | 1, 1, 1 | eps_k = a/(k+b)^c, c in (0.5, 1] |
+//! | `theta_max` | all | 100 | bound on each coefficient, s |
+//! | `min_excitation` | all | 0 | update only when j^T j > this |
+//! | `init` | all | `"p0"` | `"p0"`: theta = 0, P = I/delta; `"batch"`: least squares at the first well-conditioned k0 |
+//! | `batch_rcond` | all | 1e-6 | conditioning the batch start waits for |
 
 use serde_json::{Map, Value};
 
+use crate::adaptive::{Adaptive, Config as AdaptiveConfig};
 use crate::delay::{DelayLine, LinearFractionalDelay};
+use crate::statespace::{Integral, StateSpaceCoeff, StateSpaceFull};
 use crate::error::{Error, Result};
 use crate::iir::Iir;
 use crate::spike::SpikeReducer;
@@ -86,8 +116,51 @@ pub fn build(design: &Value) -> Result<Stage> {
             }
             Ok(Stage::Spike(Box::new(inner), SpikeReducer::new(mu)?))
         }
+        "adaptive" => Ok(Stage::Adaptive(Box::new(Adaptive::new(AdaptiveConfig::from_json(obj)?)))),
+        "state_space_coeff" => {
+            let c = get_vec(obj, "c")?;
+            Ok(Stage::StateSpaceCoeff(StateSpaceCoeff::new(&c, integral(obj)?)?))
+        }
+        "state_space" => {
+            let phi = get_matrix(obj, "phi")?;
+            let map = get_matrix(obj, "state_map")?;
+            let f = StateSpaceFull::new(&phi, &get_vec(obj, "psi_b")?, &get_vec(obj, "c_out")?, &map, integral(obj)?)?;
+            Ok(Stage::StateSpace(Box::new(f)))
+        }
         other => Err(Error::UnknownKind(other.to_string())),
     }
+}
+
+fn integral(obj: &Map<String, Value>) -> Result<Integral> {
+    Integral::new(
+        get_f64(obj, "frame_s")?,
+        get_f64_or(obj, "integral_u_weight", 1.0)?,
+        get_f64_or(obj, "integral_y_weight", 0.0)?,
+        get_f64_or(obj, "integral_init", 0.0)?,
+    )
+}
+
+/// A required matrix: an array of rows, each an array of finite numbers.
+pub fn get_matrix(obj: &Map<String, Value>, key: &str) -> Result<Vec<Vec<f64>>> {
+    let v = obj.get(key).ok_or_else(|| Error::param(key, "is missing"))?;
+    let rows = v.as_array().ok_or_else(|| Error::param(key, format!("must be a nested list (rows), got {v}")))?;
+    rows.iter()
+        .enumerate()
+        .map(|(i, row)| {
+            let r = row.as_array().ok_or_else(|| Error::param(key, format!("row {i} must be a list of numbers, got {row}")))?;
+            r.iter()
+                .enumerate()
+                .map(|(j, x)| {
+                    let f = x.as_f64().ok_or_else(|| Error::param(key, format!("element [{i}][{j}] must be a number, got {x}")))?;
+                    if f.is_finite() {
+                        Ok(f)
+                    } else {
+                        Err(Error::param(key, format!("element [{i}][{j}] is not finite")))
+                    }
+                })
+                .collect()
+        })
+        .collect()
 }
 
 fn nest(prefix: &str, e: Error) -> Error {
@@ -157,6 +230,24 @@ mod tests {
         assert!(err(r#"{"kind":"spike_reduction","inner":{"kind":"extrapolator"}}"#).contains("'inner.delay_s'"));
         assert!(err(r#"{"kind":"spike_reduction","mu":0,"inner":{"kind":"extrapolator","delay_s":0.1}}"#).contains("'mu'"));
         assert!(err(r#"{"kind":"delay_line","frames":1.5}"#).contains("'frames'"));
+    }
+
+    #[test]
+    fn new_kinds_name_their_keys() {
+        assert!(err(r#"{"kind":"adaptive","algorithm":"rls"}"#).contains("'delay_frames'"));
+        assert!(err(r#"{"kind":"adaptive","delay_frames":3}"#).contains("'algorithm'"));
+        assert!(err(r#"{"kind":"adaptive","algorithm":"sa","delay_frames":3,"taps":0}"#).contains("'taps'"));
+        assert!(err(r#"{"kind":"adaptive","algorithm":"sa","delay_frames":3,"options":{"mu":1}}"#).contains("'options.mu'"));
+        assert!(err(r#"{"kind":"adaptive","algorithm":"sa","delay_frames":3,"options":{"init":"x"}}"#).contains("'options.init'"));
+        assert!(err(r#"{"kind":"adaptive","algorithm":"sa","delay_frames":3,"options":[1]}"#).contains("'options'"));
+        assert!(err(r#"{"kind":"state_space_coeff","c":[1,2,3,4],"frame_s":0.1}"#).contains("'c'"));
+        assert!(err(r#"{"kind":"state_space_coeff","c":[1,2,3,4,5]}"#).contains("'frame_s'"));
+        assert!(err(r#"{"kind":"state_space_coeff","c":[1,2,3,4,5],"frame_s":0.1,"integral_init":"a"}"#).contains("'integral_init'"));
+        let full = r#""psi_b":[0],"c_out":[1],"state_map":[[1,0,0,0,0]],"frame_s":0.1"#;
+        assert!(err(&format!(r#"{{"kind":"state_space","phi":[[1,"x"]],{full}}}"#)).contains("'phi'"));
+        assert!(err(&format!(r#"{{"kind":"state_space","phi":1,{full}}}"#)).contains("'phi'"));
+        assert!(build(&parse(&format!(r#"{{"kind":"state_space","phi":[[1]],{full}}}"#)).unwrap()).is_ok());
+        assert!(err(r#"{"kind":"state_space","phi":[[1]],"psi_b":[0],"c_out":[1],"state_map":[[1,0]],"frame_s":0.1}"#).contains("'state_map'"));
     }
 
     #[test]

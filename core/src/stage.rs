@@ -1,8 +1,10 @@
 //! One channel of any filter of the core: a closed enum over the kinds, so the
 //! per-sample path is a `match`, not a virtual call, and nothing allocates.
 
+use crate::adaptive::Adaptive;
 use crate::delay::{DelayLine, LinearFractionalDelay};
 use crate::iir::Iir;
+use crate::statespace::{StateSpaceCoeff, StateSpaceFull};
 use crate::spike::SpikeReducer;
 use crate::velocity::VelocityFir;
 
@@ -13,6 +15,8 @@ pub type Inputs = &'static [&'static str];
 pub const INPUTS_X: Inputs = &["x"];
 /// Velocity-based predictors: the state `y` and its rate `dy`.
 pub const INPUTS_Y_DY: Inputs = &["y", "dy"];
+/// Reference-model state-space predictors: state, rate, acceleration, control.
+pub const INPUTS_Y_DY_DDY_U: Inputs = &["y", "dy", "ddy", "u"];
 
 /// A single-channel filter of any kind.
 #[derive(Debug, Clone)]
@@ -29,6 +33,13 @@ pub enum Stage {
     Velocity(VelocityFir),
     /// Spike reduction, Eqs. (4.1)-(4.2), after an inner predictor.
     Spike(Box<Stage>, SpikeReducer),
+    /// Adaptive velocity-history predictor, Eqs. (4.14)-(4.28) (boxed: it
+    /// carries a 16 x 16 covariance).
+    Adaptive(Box<Adaptive>),
+    /// Five-coefficient state-space predictor, Eqs. (4.42)/(4.43)/(4.57).
+    StateSpaceCoeff(StateSpaceCoeff),
+    /// Full n-state reference-model predictor, Eq. (4.41).
+    StateSpace(Box<StateSpaceFull>),
 }
 
 impl Stage {
@@ -45,6 +56,9 @@ impl Stage {
                 let yp = inner.step(x);
                 s.step(x[0], yp)
             }
+            Stage::Adaptive(f) => f.step(x[0], x[1]),
+            Stage::StateSpaceCoeff(f) => f.step(x[0], x[1], x[2], x[3]),
+            Stage::StateSpace(f) => f.step(x[0], x[1], x[2], x[3]),
         }
     }
 
@@ -53,7 +67,8 @@ impl Stage {
         match self {
             Stage::Delay(_) | Stage::LinearDelay(_) | Stage::PadeDelay(_) => INPUTS_X,
             Stage::LeadLag(_) => &["y"],
-            Stage::Velocity(_) => INPUTS_Y_DY,
+            Stage::Velocity(_) | Stage::Adaptive(_) => INPUTS_Y_DY,
+            Stage::StateSpaceCoeff(_) | Stage::StateSpace(_) => INPUTS_Y_DY_DDY_U,
             Stage::Spike(inner, _) => inner.inputs(),
         }
     }
@@ -69,6 +84,42 @@ impl Stage {
                 inner.reset();
                 s.reset();
             }
+            Stage::Adaptive(f) => f.reset(),
+            Stage::StateSpaceCoeff(f) => f.reset(),
+            Stage::StateSpace(f) => f.reset(),
+        }
+    }
+
+    /// The filter's current coefficients: theta of an adaptive predictor
+    /// (changes every frame), b of a McFarland/extrapolator, c0..c4 of the
+    /// coefficient form; empty for kinds without such coefficients. Spike
+    /// reduction reports its inner predictor's.
+    pub fn coefficients(&self) -> &[f64] {
+        match self {
+            Stage::Adaptive(f) => f.theta(),
+            Stage::Velocity(f) => f.coefficients(),
+            Stage::StateSpaceCoeff(f) => f.coefficients(),
+            Stage::Spike(inner, _) => inner.coefficients(),
+            _ => &[],
+        }
+    }
+
+    /// Length of [`Stage::covariance`]: m*m (RLS), 1 (SA), else 0.
+    pub fn covariance_len(&self) -> usize {
+        match self {
+            Stage::Adaptive(f) => f.covariance_len(),
+            Stage::Spike(inner, _) => inner.covariance_len(),
+            _ => 0,
+        }
+    }
+
+    /// Write the adaptive predictor's covariance P into `out` (see
+    /// [`Adaptive::covariance`]); returns the length written.
+    pub fn covariance(&self, out: &mut [f64]) -> usize {
+        match self {
+            Stage::Adaptive(f) => f.covariance(out),
+            Stage::Spike(inner, _) => inner.covariance(out),
+            _ => 0,
         }
     }
 
@@ -78,5 +129,34 @@ impl Stage {
             Stage::Spike(_, s) => s.spikes(),
             _ => 0,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::spec::{build, parse};
+
+    #[test]
+    fn coefficients_and_covariance_dispatch() {
+        let mut s = build(&parse(r#"{"kind":"spike_reduction","inner":{"kind":"adaptive","algorithm":"sa","delay_frames":2}}"#).unwrap()).unwrap();
+        assert_eq!(s.inputs(), &["y", "dy"]);
+        for k in 0..30 {
+            let t = k as f64 * 0.1;
+            s.step(&[t.sin(), t.cos()]);
+        }
+        assert_eq!(s.coefficients().len(), 3);
+        assert!(s.coefficients().iter().any(|c| *c != 0.0));
+        assert_eq!(s.covariance_len(), 1);
+        let mut p = [0.0];
+        assert_eq!(s.covariance(&mut p), 1);
+        assert!(p[0] > 0.0);
+        let m = build(&parse(r#"{"kind":"mcfarland","b":[0.1,0.2]}"#).unwrap()).unwrap();
+        assert_eq!(m.coefficients(), &[0.1, 0.2]);
+        assert_eq!(m.covariance_len(), 0);
+        let c = build(&parse(r#"{"kind":"state_space_coeff","c":[1,2,3,4,5],"frame_s":0.1}"#).unwrap()).unwrap();
+        assert_eq!(c.inputs(), &["y", "dy", "ddy", "u"]);
+        assert_eq!(c.coefficients(), &[1.0, 2.0, 3.0, 4.0, 5.0]);
+        let d = build(&parse(r#"{"kind":"delay_line","frames":1}"#).unwrap()).unwrap();
+        assert!(d.coefficients().is_empty());
     }
 }

@@ -63,6 +63,11 @@ impl VelocityFir {
         y + acc
     }
 
+    /// The coefficients b (seconds).
+    pub fn coefficients(&self) -> &[f64] {
+        &self.b[..self.taps]
+    }
+
     /// Forget the history.
     pub fn reset(&mut self) {
         self.v = [0.0; MAX_TAPS];

@@ -20,6 +20,9 @@ from .filters import (
     McFarland,
     SpikeReduction,
     load_filter,
+    AdaptivePredictor,
+    StateSpaceCoefficients,
+    StateSpaceFull,
 )
 
 __all__ = [
@@ -36,4 +39,7 @@ __all__ = [
     "McFarland",
     "SpikeReduction",
     "load_filter",
+    "AdaptivePredictor",
+    "StateSpaceCoefficients",
+    "StateSpaceFull",
 ]

@@ -1,13 +1,142 @@
-"""`delaycomp coefficients`: not implemented yet."""
+"""`delaycomp coefficients`: converged velocity-history coefficients of every algorithm on recorded runs (Table 4.1)."""
 
-from ._common import UsageError
+import os
+import sys
+
+import numpy as np
+
+from ._common import UsageError, print_json
+
+__all__ = ["register", "ALGORITHMS", "coefficient_records"]
+
+#: CLI algorithm names, in Table 4.1 order, and the runtime algorithm behind each.
+ALGORITHMS = {
+    "mcfarland": None,
+    "rls": "rls",
+    "rls-forgetting": "rls_forgetting",
+    "kaczmarz": "kaczmarz",
+    "sa": "sa",
+    "sa-forgetting": "sa_forgetting",
+    "lms": "lms",
+    "robbins-monro": "robbins_monro",
+    "td-ls": None,
+}
+
+#: Algorithms printed when --algorithms is not given (the issue's list).
+DEFAULT_ALGORITHMS = ["mcfarland", "rls", "rls-forgetting", "kaczmarz", "sa", "sa-forgetting", "lms", "td-ls"]
 
 
 def register(sub):
     """Add the `coefficients` subcommand."""
-    p = sub.add_parser("coefficients", help="(not implemented yet)")
+    p = sub.add_parser(
+        "coefficients",
+        help="converged predictor coefficients of each algorithm on recorded runs (Table 4.1)",
+        description="Run every adaptive algorithm (Sec. 4.4) over each recorded run and print its "
+        "converged coefficients theta (seconds; theta[i] multiplies v(k-i)) and their sum, beside "
+        "McFarland's sinusoidal tuning (Eqs. (3.14)-(3.16)) and the time-domain least squares "
+        "(Eqs. (4.10)-(4.12)). The layout of Table 4.1.",
+    )
+    p.add_argument("files", nargs="+", metavar="FILE", help="recorded runs")
+    p.add_argument("--format", default="cphs2017", help="run format for delaycomp.readers.read_run (default cphs2017)")
+    p.add_argument("--delay-frames", type=int, default=12, help="prediction horizon n in frames (default 12)")
+    p.add_argument("--taps", type=int, default=3, help="number of velocity taps m (default 3)")
+    p.add_argument(
+        "--algorithms",
+        default=",".join(DEFAULT_ALGORITHMS),
+        help=f"comma-separated subset of {','.join(ALGORITHMS)} (default: {','.join(DEFAULT_ALGORITHMS)})",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON document (a list of records)")
     p.set_defaults(func=_run)
 
 
+def coefficient_records(run, delay_frames, algorithms=DEFAULT_ALGORITHMS, taps=3, file=None):
+    """Converged coefficients of each algorithm on one run.
+
+    Returns a list of dicts with keys ``file``, ``algorithm``, ``theta``, ``sum``.
+    Adaptive algorithms use their defaults (``docs/adaptive.md``); ``theta`` is
+    the value after the last frame. McFarland is sinusoidally tuned at
+    ``t_d = delay_frames * frame_s`` with w0 = 6 pi rad/s (3 taps only).
+    """
+    from ..adaptive import td_least_squares
+    from ..filters import AdaptivePredictor
+    from ..mcfarland import sinusoidal_tuning
+
+    out = []
+    for name in algorithms:
+        if name == "mcfarland":
+            if taps != 3:
+                continue
+            theta = np.asarray(sinusoidal_tuning(delay_frames * run.frame_s, run.frame_s).b, dtype=float)
+        elif name == "td-ls":
+            theta = td_least_squares(run.y, run.dy, delay_frames, taps=taps).theta
+        else:
+            f = AdaptivePredictor(ALGORITHMS[name], delay_frames, taps=taps)
+            f.process(run.y, run.dy)
+            theta = f.theta
+        out.append({"file": file if file is not None else run.name, "algorithm": name, "theta": [float(x) for x in theta], "sum": float(np.sum(theta))})
+    return out
+
+
 def _run(args):
-    raise UsageError("'coefficients' is not implemented yet")
+    from ..readers import read_run
+
+    algs = [a.strip() for a in args.algorithms.split(",") if a.strip()]
+    unknown = [a for a in algs if a not in ALGORITHMS]
+    if unknown:
+        raise UsageError(f"unknown algorithm(s) {unknown}; choose from {list(ALGORITHMS)}")
+    if args.delay_frames < 1:
+        raise UsageError(f"--delay-frames must be >= 1, got {args.delay_frames}")
+    if not 1 <= args.taps <= 16:
+        raise UsageError(f"--taps must be in 1..16, got {args.taps}")
+    records = []
+    from rich.progress import Progress
+
+    with Progress(transient=True, console=_stderr_console()) as progress:
+        task = progress.add_task("runs", total=len(args.files))
+        for path in args.files:
+            run = read_run(path, format=args.format)
+            records.extend(coefficient_records(run, args.delay_frames, algs, args.taps, file=str(path)))
+            progress.advance(task)
+    if args.json:
+        print_json(records)
+        return 0
+    _print_table(records, args)
+    return 0
+
+
+def _stderr_console():
+    from rich.console import Console
+
+    return Console(file=sys.stderr)
+
+
+def _print_table(records, args):
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    files = list(dict.fromkeys(r["file"] for r in records))
+    for f in files:
+        rows = [r for r in records if r["file"] == f]
+        m = max(len(r["theta"]) for r in rows)
+        table = Table(title=f"{os.path.basename(f)}  (n = {args.delay_frames} frames)")
+        table.add_column("Algorithm")
+        for i in range(m):
+            table.add_column(f"b_{i}", justify="right")
+        table.add_column("Sum", justify="right")
+        for r in rows:
+            table.add_row(r["algorithm"], *[f"{x:.4f}" for x in r["theta"]], f"{r['sum']:.4f}")
+        console.print(table)
+    if len(files) > 1:
+        # Table 4.1 itself averages the converged coefficients over the runs.
+        algs = list(dict.fromkeys(r["algorithm"] for r in records))
+        m = max(len(r["theta"]) for r in records)
+        table = Table(title=f"mean over {len(files)} runs  (n = {args.delay_frames} frames)")
+        table.add_column("Algorithm")
+        for i in range(m):
+            table.add_column(f"b_{i}", justify="right")
+        table.add_column("Sum", justify="right")
+        for a in algs:
+            th = np.mean([r["theta"] for r in records if r["algorithm"] == a], axis=0)
+            table.add_row(a, *[f"{x:.4f}" for x in th], f"{th.sum():.4f}")
+        console.print(table)

@@ -1,0 +1,176 @@
+"""ns/sample of each adaptive predictor (Sec. 4.4) beside padasip's FilterRLS and
+FilterLMS (n = 3) and a per-sample Python loop, all measured in the same run;
+and the state_space_coeff kind beside McFarland. With --windup, the 10^7-sample
+RLS wind-up check of issue 3 (5 minutes of zero velocity with lambda = 0.99).
+
+Run: .venv/bin/python bench/adaptive.py [--samples N] [--quick] [--windup]
+Goals: RLS <= 50 ns/sample/channel and >= 100x faster than padasip.
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+import delaycomp as dc
+
+T = 1 / 60
+ALGS = ["rls", "rls_forgetting", "kaczmarz", "sa", "sa_forgetting", "lms", "robbins_monro"]
+
+
+def best_of(fn, repeat):
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def core_ns(filt, signals, total, chunk=100_000):
+    """ns/sample of a core filter: `total` samples processed as repeated runs of
+    `chunk` samples, keeping the fastest run (robust on a shared machine)."""
+    chunk = min(chunk, total)
+    part = [s[:chunk] for s in signals]
+    reps = max(5, 2 * total // chunk)
+    return best_of(lambda: (filt.reset(), filt.process(*part)), reps) / part[0].shape[0] * 1e9 / (
+        part[0].shape[1] if part[0].ndim == 2 else 1
+    )
+
+
+def signal(n, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * T
+    y = np.sin(0.7 * t) + 0.3 * np.sin(2.3 * t + 1) + 1e-3 * rng.normal(size=n).cumsum()
+    v = np.gradient(y, T)
+    return y, v
+
+
+def padasip_loop(cls, y, v, n, **kw):
+    # The same causal regression: target y(k) - y(k-n), regressor j(k-n).
+    f = cls(n=3, w="zeros", **kw)
+    out = np.empty(len(y))
+    for k in range(n + 2, len(y)):
+        f.adapt(y[k] - y[k - n], np.array([v[k - n], v[k - n - 1], v[k - n - 2]]))
+        out[k] = y[k] + f.w @ np.array([v[k], v[k - 1], v[k - 2]])
+    return out
+
+
+def python_rls_loop(y, v, n, lam=0.99, delta=1e-3):
+    theta = np.zeros(3)
+    P = np.eye(3) / delta
+    out = np.empty(len(y))
+    for k in range(n + 2, len(y)):
+        g = np.array([v[k - n], v[k - n - 1], v[k - n - 2]])
+        pg = P @ g
+        K = pg / (lam + g @ pg)
+        theta += K * (y[k] - y[k - n] - g @ theta)
+        P = (P - np.outer(K, pg)) / lam
+        out[k] = y[k] + theta @ np.array([v[k], v[k - 1], v[k - 2]])
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=1_000_000)
+    ap.add_argument("--quick", action="store_true", help="100k samples, fewer repeats")
+    ap.add_argument("--windup", action="store_true", help="also run the 10^7-sample wind-up check")
+    args = ap.parse_args()
+    N = 100_000 if args.quick else args.samples
+    rep = 2 if args.quick else 5
+    n_slow = 5_000 if args.quick else 20_000
+    n = 12
+    y, v = signal(N)
+    rows = []
+    for alg in ALGS:
+        rows.append((f"core {alg}", core_ns(dc.AdaptivePredictor(alg, n), (y, v), N), 1))
+    for ch in (8,):
+        f = dc.AdaptivePredictor("rls_forgetting", n, channels=ch)
+        Y = np.ascontiguousarray(np.tile(y[: N // ch, None], (1, ch)))
+        V = np.ascontiguousarray(np.tile(v[: N // ch, None], (1, ch)))
+        rows.append((f"core rls_forgetting, {ch} channels (per sample per channel)", core_ns(f, (Y, V), N, chunk=100_000 // ch), 1))
+    f = dc.AdaptivePredictor("rls_forgetting", n)
+    ys, vs = y[:n_slow], v[:n_slow]
+
+    def py_step():
+        f.reset()
+        for a, b in zip(ys.tolist(), vs.tolist()):
+            f.step(a, b)
+
+    rows.append(("core rls_forgetting via per-sample Python step()", best_of(py_step, 1) / n_slow * 1e9, 0))
+    rows.append(("pure-Python/numpy RLS loop", best_of(lambda: python_rls_loop(ys, vs, n), 1) / n_slow * 1e9, 0))
+    try:
+        import padasip
+
+        rows.append(("padasip FilterRLS (n=3, mu=0.99)", best_of(lambda: padasip_loop(padasip.filters.FilterRLS, ys, vs, n, mu=0.99), 1) / n_slow * 1e9, 0))
+        rows.append(("padasip FilterLMS (n=3, mu=0.05)", best_of(lambda: padasip_loop(padasip.filters.FilterLMS, ys, vs, n, mu=0.05), 1) / n_slow * 1e9, 0))
+    except ImportError:
+        print("padasip not installed (pip install delaycomp[bench]): skipped")
+    # state-space coefficient form beside McFarland
+    ddy = np.gradient(v, T)
+    u = np.cos(1.1 * np.arange(N) * T)
+    ssc = dc.StateSpaceCoefficients([1.0, 0.19, 0.0169, 4.4e-4, 3.5e-5], T)
+    rows.append(("core state_space_coeff", core_ns(ssc, (y, v, ddy, u), N), 1))
+    mcf = dc.McFarland.sinusoidal(0.2, T)
+    rows.append(("core mcfarland", core_ns(mcf, (y, v), N), 1))
+    print(f"{N} samples per core filter (fastest of repeated 100k-sample runs); Python loops {n_slow} samples; delay_frames = {n}\n")
+    print(f"{'filter':58s} {'ns/sample':>10s}")
+    for name, ns, _ in rows:
+        print(f"{name:58s} {ns:10.1f}")
+    d = dict((r[0], r[1]) for r in rows)
+    if "padasip FilterRLS (n=3, mu=0.99)" in d:
+        sp = d["padasip FilterRLS (n=3, mu=0.99)"] / d["core rls_forgetting"]
+        print(f"\nRLS (forgetting) speed-up over padasip FilterRLS: {sp:.0f}x (goal >= 100x); "
+              f"core RLS {d['core rls']:.1f} ns/sample (goal <= 50)")
+    if args.windup:
+        windup(10_000_000)
+
+
+def windup(total, stretch=18000, n=12):
+    """RLS lambda = 0.99 over `total` samples with a 5-minute zero-velocity stretch in the middle."""
+    L = (total - stretch) // 2
+    f = dc.AdaptivePredictor("rls_forgetting", n, **{"lambda": 0.99})
+    chunk = 1_000_000
+    worst_sym = 0.0
+    min_eig = np.inf
+    errs = []
+    t0 = time.perf_counter()
+    pos = 0
+    y_last = 0.0
+
+    def feed(y, v):
+        nonlocal worst_sym, min_eig
+        yp = f.process(y, v)
+        P = f.covariance()
+        worst_sym = max(worst_sym, float(np.max(np.abs(P - P.T))))
+        min_eig = min(min_eig, float(np.linalg.eigvalsh(P).min()))
+        assert np.all(np.isfinite(P)) and np.all(np.isfinite(yp))
+        return yp
+
+    for part in ("pre", "stretch", "post"):
+        if part == "stretch":
+            yp = feed(np.full(stretch, y_last), np.zeros(stretch))
+            continue
+        done = 0
+        while done < L:
+            m = min(chunk, L - done)
+            y, v = signal(m + n, seed=pos)
+            y = y + (y_last - y[0])
+            yp = feed(y[:m], v[:m])
+            e = yp[: m - n] - y[n:m]
+            if part == "post" and done == 0:
+                errs.append(("post first 1200 frames", float(np.sqrt(np.mean(e[:1200] ** 2)))))
+                errs.append(("post frames 1200..21200", float(np.sqrt(np.mean(e[1200:21200] ** 2)))))
+            if part == "pre" and done + m == L:
+                errs.append(("pre last 20000 frames", float(np.sqrt(np.mean(e[-20000:] ** 2)))))
+            y_last = y[m - 1]
+            done += m
+            pos += 1
+    print(f"\nwind-up: {total} samples incl. {stretch} frames of zero velocity, lambda = 0.99, {time.perf_counter() - t0:.1f} s")
+    print(f"  max |P - P^T| = {worst_sym:.3g}; min eigenvalue of P at chunk ends = {min_eig:.3g} (> 0: positive definite)")
+    for name, r in errs:
+        print(f"  RMS prediction error, {name}: {r:.3g}")
+
+
+if __name__ == "__main__":
+    main()
