@@ -6,6 +6,13 @@ expected output, one row per frame, full double precision). Python
 (tests/test_vectors.py), Rust (core/tests/vectors.rs) and C (c/crosscheck.c) each
 run the core on the inputs and compare with `expected` to 1e-12.
 
+The references are independent of the Rust core (numpy/scipy, and for the
+state-space kinds the numpy reference of delaycomp.statespace), except for the
+adaptive kinds: their `expected` is the core's own output recorded through Python,
+so the vectors pin Rust = C = Python for them to 1e-12, while their independent
+check is tests/test_adaptive.py (a numpy recursion of Eqs. (4.14)-(4.28), to 1e-9:
+RLS's covariance update is rounding-sensitive).
+
 Run: .venv/bin/python tools/make_vectors.py   (the files are committed)
 """
 
@@ -111,6 +118,30 @@ def cases():
     )
 
 
+def adaptive_and_state_space_cases():
+    import delaycomp as dc
+    from delaycomp.statespace import reference_model_predictor
+
+    y, dy = _signals()
+    # The tracking plant q'' = u - q' gives ddy and u consistent with y, dy.
+    ddy = np.gradient(dy, T)
+    u = ddy + dy
+    for alg in ("rls", "rls_forgetting", "kaczmarz", "sa", "sa_forgetting", "lms", "robbins_monro"):
+        f = dc.AdaptivePredictor(alg, 12)
+        design = json.loads(f.to_json())
+        yield f"adaptive_{alg}_12", design, {"y": y, "dy": dy}, f.process(y, dy)
+    for model, x4 in (("cphs2017-plant", "exact"), ("model-ii", "report")):
+        p = reference_model_predictor(model, 0.2, frame_s=T, x4=x4)
+        for form in ("coeff", "full"):
+            d = p.design(form)
+            yield (
+                f"state_space_{form}_{model.replace('-', '_')}",
+                d,
+                {"y": y, "dy": dy, "ddy": ddy, "u": u},
+                p.predict(y, dy, ddy, u, form=form),
+            )
+
+
 def write(name, design, inputs, expected):
     design = {"format_version": 1, **design}
     (OUT / f"{name}.json").write_text(json.dumps(design, indent=1) + "\n")
@@ -126,7 +157,9 @@ def write(name, design, inputs, expected):
 def main():
     OUT.mkdir(parents=True, exist_ok=True)
     names = []
-    for name, design, inputs, expected in cases():
+    import itertools
+
+    for name, design, inputs, expected in itertools.chain(cases(), adaptive_and_state_space_cases()):
         write(name, design, inputs, expected)
         names.append(name)
     (OUT / "INDEX").write_text("\n".join(names) + "\n")

@@ -46,6 +46,29 @@ impl DelayLine {
         self.buf[self.head]
     }
 
+    /// Many samples at once: after the first `frames` outputs (from the
+    /// history) the output is the input shifted, a plain copy.
+    pub fn process_block(&mut self, x: &[f64], out: &mut [f64]) {
+        let n = x.len();
+        let f = self.frames();
+        let head = f.min(n);
+        let write = !out.is_empty();
+        for k in 0..head {
+            let y = self.step(x[k]);
+            if write {
+                out[k] = y;
+            }
+        }
+        if n > f {
+            if write {
+                out[f..].copy_from_slice(&x[..n - f]);
+            }
+            // The ring holds the last f+1 inputs, oldest at `head` = 0.
+            self.buf.copy_from_slice(&x[n - 1 - f..]);
+            self.head = 0;
+        }
+    }
+
     /// The sample `lag` frames old (0 = the newest) without pushing; `lag`
     /// must not exceed [`DelayLine::frames`].
     #[inline]
@@ -92,6 +115,23 @@ impl LinearFractionalDelay {
         (1.0 - self.frac) * self.line.lagged(self.whole) + self.frac * self.line.lagged(self.whole + 1)
     }
 
+    /// Many samples at once; equal to [`LinearFractionalDelay::step`] in a loop.
+    pub fn process_block(&mut self, x: &[f64], out: &mut [f64]) {
+        let n = x.len();
+        let d = self.whole + 1; // the older of the two taps
+        let head = d.min(n);
+        for k in 0..head {
+            out[k] = self.step(x[k]);
+        }
+        if n > d {
+            let (a, f) = (1.0 - self.frac, self.frac);
+            for k in d..n {
+                out[k] = a * x[k - self.whole] + f * x[k - d];
+            }
+            self.line.process_block(&x[head..], &mut []);
+        }
+    }
+
     /// Forget the history.
     pub fn reset(&mut self) {
         self.line.reset();
@@ -109,6 +149,37 @@ mod tests {
         assert_eq!(out, vec![1.0, 1.0, 1.0, 1.0, 2.0, 3.0, 4.0]);
         let mut z = DelayLine::new(0).unwrap();
         assert_eq!(z.step(5.0), 5.0);
+    }
+
+    #[test]
+    fn block_equals_step() {
+        for frames in [0, 1, 3, 7] {
+            let mut a = DelayLine::new(frames).unwrap();
+            let mut s = a.clone();
+            let x: Vec<f64> = (0..30).map(|k| k as f64 * 1.5 - 3.0).collect();
+            let mut out = vec![0.0; 30];
+            a.process_block(&x[..2], &mut out[..2]);
+            a.process_block(&x[2..20], &mut out[2..20]);
+            a.process_block(&x[20..], &mut out[20..]);
+            for k in 0..30 {
+                assert_eq!(out[k], s.step(x[k]), "frames {frames}, k {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn fractional_block_equals_step() {
+        for d in [0.0, 0.4, 1.0, 2.75] {
+            let mut a = LinearFractionalDelay::new(d).unwrap();
+            let mut s = a.clone();
+            let x: Vec<f64> = (0..30).map(|k| (k as f64 * 0.9).sin()).collect();
+            let mut out = vec![0.0; 30];
+            a.process_block(&x[..2], &mut out[..2]);
+            a.process_block(&x[2..], &mut out[2..]);
+            for k in 0..30 {
+                assert_eq!(out[k], s.step(x[k]), "d {d}, k {k}");
+            }
+        }
     }
 
     #[test]

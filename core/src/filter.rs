@@ -178,14 +178,13 @@ impl Filter {
         Ok(())
     }
 
-    /// Many frames (layout in the module docs).
-    pub fn process(&mut self, signals: &[&[f64]], out: &mut [f64]) -> Result<()> {
+    /// Check `signals` and `out` for [`Filter::process`]; returns the frame count.
+    fn check_signals(&self, signals: &[&[f64]], len: usize) -> Result<usize> {
         let ni = self.inputs.len();
         let nc = self.channels.len();
         if signals.len() != ni {
             return Err(Error::Shape(format!("process needs {ni} signal(s) {:?}, got {}", self.inputs, signals.len())));
         }
-        let len = out.len();
         if !len.is_multiple_of(nc) {
             return Err(Error::Shape(format!("output length {len} is not a multiple of {nc} channel(s)")));
         }
@@ -198,7 +197,23 @@ impl Filter {
                 )));
             }
         }
-        let n = len / nc;
+        Ok(len / nc)
+    }
+
+    /// Many frames (layout in the module docs).
+    pub fn process(&mut self, signals: &[&[f64]], out: &mut [f64]) -> Result<()> {
+        let n = self.check_signals(signals, out.len())?;
+        let nc = self.channels.len();
+        // Fast path: one channel of finite input runs the kind's block form
+        // (the same arithmetic as stepping, without the per-sample hold logic).
+        if nc == 1 && n > 0 && signals.iter().all(|s| all_finite(s)) {
+            let ch = &mut self.channels[0];
+            ch.stage.process_block(signals, out);
+            for (h, s) in ch.held.iter_mut().zip(signals) {
+                *h = s[n - 1];
+            }
+            return Ok(());
+        }
         for k in 0..n {
             for (c, ch) in self.channels.iter_mut().enumerate() {
                 let idx = k * nc + c;
@@ -226,21 +241,8 @@ impl Filter {
         if ncoef == 0 {
             return self.process(signals, out);
         }
-        // Validate shapes once through `process` on an empty prefix is not
-        // possible; check here as `process` does.
-        let ni = self.inputs.len();
-        if signals.len() != ni {
-            return Err(Error::Shape(format!("process needs {ni} signal(s) {:?}, got {}", self.inputs, signals.len())));
-        }
         let len = out.len();
-        if !len.is_multiple_of(nc) {
-            return Err(Error::Shape(format!("output length {len} is not a multiple of {nc} channel(s)")));
-        }
-        for (i, s) in signals.iter().enumerate() {
-            if s.len() != len {
-                return Err(Error::Shape(format!("signal '{}' has {} values, the output {len}", self.inputs[i], s.len())));
-            }
-        }
+        self.check_signals(signals, len)?;
         for k in 0..len / nc {
             for (c, ch) in self.channels.iter_mut().enumerate() {
                 let idx = k * nc + c;
@@ -250,6 +252,23 @@ impl Filter {
         }
         Ok(())
     }
+}
+
+/// True when every value is finite; branch-free so that it vectorizes
+/// (`x * 0.0` is NaN exactly for NaN and infinite x).
+fn all_finite(s: &[f64]) -> bool {
+    let mut acc = [0.0f64; 8];
+    let chunks = s.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for j in 0..8 {
+            acc[j] += c[j] * 0.0;
+        }
+    }
+    for (j, &x) in rest.iter().enumerate() {
+        acc[j] += x * 0.0;
+    }
+    acc.iter().all(|a| *a == 0.0)
 }
 
 #[cfg(test)]
@@ -271,6 +290,21 @@ mod tests {
             let mut o = [0.0];
             one.step(&[y[2 * k + 1], v[2 * k + 1]], &mut o).unwrap();
             assert!((o[0] - out2[2 * k + 1]).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn all_finite_finds_every_nonfinite_position() {
+        for n in [0usize, 1, 7, 8, 9, 33] {
+            let v: Vec<f64> = (0..n).map(|i| i as f64 - 3.0).collect();
+            assert!(all_finite(&v));
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                for pos in 0..n {
+                    let mut w = v.clone();
+                    w[pos] = bad;
+                    assert!(!all_finite(&w), "n {n} pos {pos}");
+                }
+            }
         }
     }
 

@@ -91,6 +91,52 @@ impl Iir {
         y
     }
 
+    /// Many samples at once; the same arithmetic as [`Iir::step`], with the
+    /// state kept in registers for orders 1 and 2.
+    pub fn process_block(&mut self, x: &[f64], out: &mut [f64]) {
+        let n = self.order;
+        if x.is_empty() {
+            return;
+        }
+        if n > 0 && !self.primed {
+            self.prime(x[0]);
+        }
+        match n {
+            0 => {
+                for (o, &xi) in out.iter_mut().zip(x) {
+                    *o = self.b[0] * xi;
+                }
+            }
+            1 => {
+                let (b0, b1, a1) = (self.b[0], self.b[1], self.a[1]);
+                let mut z0 = self.z[0];
+                for (o, &xi) in out.iter_mut().zip(x) {
+                    let y = b0 * xi + z0;
+                    z0 = b1 * xi - a1 * y;
+                    *o = y;
+                }
+                self.z[0] = z0;
+            }
+            2 => {
+                let (b0, b1, b2, a1, a2) = (self.b[0], self.b[1], self.b[2], self.a[1], self.a[2]);
+                let (mut z0, mut z1) = (self.z[0], self.z[1]);
+                for (o, &xi) in out.iter_mut().zip(x) {
+                    let y = b0 * xi + z0;
+                    z0 = b1 * xi - a1 * y + z1;
+                    z1 = b2 * xi - a2 * y;
+                    *o = y;
+                }
+                self.z[0] = z0;
+                self.z[1] = z1;
+            }
+            _ => {
+                for (o, &xi) in out.iter_mut().zip(x) {
+                    *o = self.step(xi);
+                }
+            }
+        }
+    }
+
     fn prime(&mut self, x: f64) {
         let n = self.order;
         let y = self.dc_gain() * x;
@@ -165,6 +211,26 @@ mod tests {
             assert!((y - expect).abs() < 1e-15);
             y_prev = y;
             x_prev = x;
+        }
+    }
+
+    #[test]
+    fn block_equals_step_bit_for_bit() {
+        for (b, a) in [
+            (vec![2.0], vec![1.0]),
+            (vec![0.5, 0.2], vec![1.0, -0.3]),
+            (vec![0.2, 0.1, 0.05], vec![1.0, -0.5, 0.1]),
+            (vec![0.1, 0.2, 0.1, 0.05], vec![1.0, -0.4, 0.1, 0.02]),
+        ] {
+            let mut f = Iir::new(&b, &a).unwrap();
+            let mut g = f.clone();
+            let x: Vec<f64> = (0..50).map(|k| (k as f64 * 0.37).sin() + 1.0).collect();
+            let mut out = vec![0.0; 50];
+            f.process_block(&x[..7], &mut out[..7]);
+            f.process_block(&x[7..], &mut out[7..]);
+            for k in 0..50 {
+                assert_eq!(out[k], g.step(x[k]));
+            }
         }
     }
 

@@ -62,6 +62,34 @@ impl Stage {
         }
     }
 
+    /// Many samples of finite input at once (`x[i]` is input `i`, all of
+    /// `out.len()` samples): block forms where a kind has one, else `step` in
+    /// a loop. Equal to calling [`Stage::step`] sample by sample.
+    pub fn process_block(&mut self, x: &[&[f64]], out: &mut [f64]) {
+        match self {
+            Stage::Delay(d) => d.process_block(x[0], out),
+            Stage::LinearDelay(d) => d.process_block(x[0], out),
+            Stage::PadeDelay(f) | Stage::LeadLag(f) => f.process_block(x[0], out),
+            Stage::Velocity(f) => f.process_block(x[0], x[1], out),
+            Stage::Spike(inner, s) => {
+                inner.process_block(x, out);
+                for (o, &y) in out.iter_mut().zip(x[0]) {
+                    *o = s.step(y, *o);
+                }
+            }
+            _ => {
+                let ni = x.len();
+                let mut buf = [0.0; crate::filter::MAX_INPUTS];
+                for (k, o) in out.iter_mut().enumerate() {
+                    for i in 0..ni {
+                        buf[i] = x[i][k];
+                    }
+                    *o = self.step(&buf[..ni]);
+                }
+            }
+        }
+    }
+
     /// Input signal names.
     pub fn inputs(&self) -> Inputs {
         match self {

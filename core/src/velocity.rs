@@ -63,6 +63,43 @@ impl VelocityFir {
         y + acc
     }
 
+    /// Many samples at once; the same arithmetic, in the same order, as
+    /// [`VelocityFir::step`] sample by sample.
+    pub fn process_block(&mut self, y: &[f64], v: &[f64], out: &mut [f64]) {
+        let m = self.taps;
+        let n = y.len();
+        // The first m-1 outputs reach back into the stored history.
+        let head = (m - 1).min(n);
+        for k in 0..head {
+            out[k] = self.step(y[k], v[k]);
+        }
+        if n == head {
+            return;
+        }
+        if !self.primed {
+            // m == 1: nothing stepped yet.
+            self.primed = true;
+        }
+        match m {
+            1 => fir_block::<1>(&self.b, y, v, out, head),
+            2 => fir_block::<2>(&self.b, y, v, out, head),
+            3 => fir_block::<3>(&self.b, y, v, out, head),
+            4 => fir_block::<4>(&self.b, y, v, out, head),
+            _ => {
+                for k in head..n {
+                    let mut acc = 0.0;
+                    for i in 0..m {
+                        acc += self.b[i] * v[k - i];
+                    }
+                    out[k] = y[k] + acc;
+                }
+            }
+        }
+        for i in 0..m {
+            self.v[i] = v[n - 1 - i];
+        }
+    }
+
     /// The coefficients b (seconds).
     pub fn coefficients(&self) -> &[f64] {
         &self.b[..self.taps]
@@ -72,6 +109,19 @@ impl VelocityFir {
     pub fn reset(&mut self) {
         self.v = [0.0; MAX_TAPS];
         self.primed = false;
+    }
+}
+
+#[inline]
+fn fir_block<const M: usize>(b: &[f64; MAX_TAPS], y: &[f64], v: &[f64], out: &mut [f64], start: usize) {
+    let mut bb = [0.0; M];
+    bb.copy_from_slice(&b[..M]);
+    for k in start..y.len() {
+        let mut acc = 0.0;
+        for i in 0..M {
+            acc += bb[i] * v[k - i];
+        }
+        out[k] = y[k] + acc;
     }
 }
 
@@ -90,6 +140,24 @@ mod tests {
             let y = 0.01 * k as f64;
             let expect = y + b[0] * hist[0] + b[1] * hist[1] + b[2] * hist[2];
             assert!((f.step(y, vk) - expect).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn block_equals_step_bit_for_bit() {
+        for taps in 1..=6 {
+            let b: Vec<f64> = (0..taps).map(|i| 0.3 - 0.17 * i as f64).collect();
+            let mut a = VelocityFir::new(&b).unwrap();
+            let mut s = a.clone();
+            let y: Vec<f64> = (0..40).map(|k| (k as f64 * 0.3).sin()).collect();
+            let v: Vec<f64> = (0..40).map(|k| (k as f64 * 0.7).cos()).collect();
+            let mut out = vec![0.0; 40];
+            // Two blocks, the first shorter than the history.
+            a.process_block(&y[..2], &v[..2], &mut out[..2]);
+            a.process_block(&y[2..], &v[2..], &mut out[2..]);
+            for k in 0..40 {
+                assert_eq!(out[k], s.step(y[k], v[k]), "taps {taps}, k {k}");
+            }
         }
     }
 
