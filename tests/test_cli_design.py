@@ -76,3 +76,22 @@ def test_user_errors_exit_2_with_one_line_and_no_traceback(args, needle):
     assert needle in err
     assert len(err.strip().splitlines()) == 1
     assert "Traceback" not in err
+
+
+def test_state_space_3rd_order_json_has_eq_4_43_c_and_loads(tmp_path):
+    # A 3rd-order model with a0 != 0: Eq. (4.43)'s c2 multiplies the integral of y,
+    # so the runtime weights go under `weights` and `c` stays the report's c0..c4.
+    model = tmp_path / "b3.json"
+    model.write_text(json.dumps({"num": [-0.66049701, 65.40193318, 66.20858338], "den": [1.0, 12.72567732, 62.1314, 66.20858338]}))
+    rc, out, err = run("design", "state-space", "--reference-model", str(model), "--delay", "0.192", "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["order"] == 3 and len(d["c"]) == 5 and d["c"][2] != 0
+    assert d["weights"][2] == 0 and d["weights"][4] == pytest.approx(d["c"][4])
+    from delaycomp.statespace import run_coefficients
+
+    t = np.arange(300) * 0.016
+    sig = (np.sin(t), np.cos(t), -np.sin(t), np.sin(2 * t))
+    np.testing.assert_allclose(dc.load_filter(out).process(*sig), run_coefficients(d, *sig), atol=1e-12)
+    rc, out, _ = run("design", "state-space", "--reference-model", "model-ii", "--delay", "0.186", "--json")
+    np.testing.assert_allclose(json.loads(out)["c"], [0.98276, 0.17803, 0.011331, 0.0083670, 0.027203], rtol=5e-5)

@@ -22,7 +22,7 @@
 //! | `mcfarland` | `b` (seconds, 1..16 taps) | |
 //! | `spike_reduction` | `inner` (a design) | `mu` (default 2.5) |
 //! | `adaptive` | `algorithm`, `delay_frames` (integer >= 1) | `taps` (default 3, max 16), `options` (below) |
-//! | `state_space_coeff` | `c` (5 numbers), `frame_s` (> 0) | `integral_u_weight` (1), `integral_y_weight` (0), `integral_init` (0) |
+//! | `state_space_coeff` | `c` (5 numbers), `frame_s` (> 0) | `weights` (5 numbers; when present they weight the regressors and `c` only records the report's c0..c4), `integral_u_weight` (1), `integral_y_weight` (0), `integral_init` (0) |
 //! | `state_space` | `phi` (n x n, n <= 8), `psi_b` (n), `c_out` (n), `state_map` (n x 5), `frame_s` | as `state_space_coeff` |
 //!
 //! Inputs: delays take `x`; lead/lag `y`; `extrapolator`, `mcfarland` and
@@ -118,7 +118,10 @@ pub fn build(design: &Value) -> Result<Stage> {
         }
         "adaptive" => Ok(Stage::Adaptive(Box::new(Adaptive::new(AdaptiveConfig::from_json(obj)?)))),
         "state_space_coeff" => {
-            let c = get_vec(obj, "c")?;
+            // `weights`, when present, are the regressor weights and `c` is the
+            // report's c0..c4 (they differ for a 3rd-order model, Eq. (4.43),
+            // whose c2 multiplies the integral of y).
+            let c = if obj.contains_key("weights") { get_vec(obj, "weights")? } else { get_vec(obj, "c")? };
             Ok(Stage::StateSpaceCoeff(StateSpaceCoeff::new(&c, integral(obj)?)?))
         }
         "state_space" => {

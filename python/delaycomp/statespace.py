@@ -506,9 +506,14 @@ class ReferenceModelPredictor:
         """The JSON-able runtime design: kind ``state_space_coeff`` (``form='coeff'``) or
         ``state_space`` (``form='full'``)."""
         if form == "coeff":
-            return {"kind": "state_space_coeff", "c": [float(x) for x in self.c], "frame_s": self.frame_s,
-                    "integral_u_weight": self.integral_u_weight, "integral_y_weight": self.integral_y_weight,
-                    "integral_init": 0.0}
+            d = {"kind": "state_space_coeff", "c": [float(x) for x in self.c], "frame_s": self.frame_s,
+                 "integral_u_weight": self.integral_u_weight, "integral_y_weight": self.integral_y_weight,
+                 "integral_init": 0.0}
+            if not np.allclose(self.c, self.c_eq, rtol=1e-12, atol=1e-15):
+                # The report's coefficients (Eq. (4.43) for a 3rd-order model) are `c`;
+                # the runtime's regressor weights go under `weights`.
+                d["weights"], d["c"] = d["c"], [float(x) for x in self.c_eq]
+            return d
         if form == "full":
             if self.approx:
                 raise DesignError("form='full' uses the exact Phi and Psi B; design with approx=None")
@@ -621,7 +626,7 @@ def run_coefficients(design, y, dy, ddy, u):
     """Numpy reference of the runtime kind ``state_space_coeff``: ``y_p(k) = c . r(k)``,
     ``r = [y, dy, ddy, u, I]``, ``I(0) = integral_init``,
     ``I(k) = I(k-1) + T/2 (v(k) + v(k-1))``, ``v = w_u u + w_y y``. Causal."""
-    c = np.asarray(design["c"], float)
+    c = np.asarray(design.get("weights", design["c"]), float)
     T = float(design["frame_s"])
     w_u = float(design.get("integral_u_weight", 1.0))
     w_y = float(design.get("integral_y_weight", 0.0))

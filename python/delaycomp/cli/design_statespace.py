@@ -60,8 +60,9 @@ def _run(args):
         "c_exact": [float(x) for x in pred.c_exact],
         "c_taylor": [float(x) for x in pred.c_taylor],
     })
-    if args.form == "full" and args.approx is None:
-        doc["c"] = [float(x) for x in pred.c]
+    # `c` is always the report's c0..c4 (Eq. (4.42) or (4.43)); a coefficient-form
+    # design whose regressor weights differ carries them under `weights`.
+    doc["c"] = [float(x) for x in pred.c_eq]
     if args.json:
         print_json(doc)
         return 0
