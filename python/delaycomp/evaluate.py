@@ -416,6 +416,8 @@ def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s
     delays_frames : sequence of int, optional
         Delays in whole frames; or give ``delays_ms`` (each rounded to the
         nearest whole frame of each run). Default: ``DEFAULT_DELAYS_MS``.
+    delays_ms : sequence of float, optional
+        Delays in milliseconds, used when ``delays_frames`` is not given.
     warmup_s : float, optional
         Warm-up excluded from the metrics; default ``2 t_d + 1 s``.
     options : dict, optional
@@ -428,6 +430,8 @@ def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s
     spectra : bool, optional
         Also compute the frequency-domain gain and phase errors (kept in the
         records under ``freq``, not in the table).
+    spike_mu : float, optional
+        Threshold mu of the spike count |dy_p| / max|dy| >= mu (Sec. 4.1).
 
     Returns
     -------

@@ -950,6 +950,8 @@ def table21(system="I", delay_model="exact", pade_order=2):
         ``'pade'``: the pilot's 0.3 s and the added delays each replaced by a
         Pade approximation of ``pade_order`` (the report's Eq. (2.4)), margins
         by ``control.margin``.
+    pade_order : int, optional
+        Order of the Pade approximations with ``delay_model='pade'``.
 
     Returns
     -------

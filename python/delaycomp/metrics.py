@@ -433,6 +433,8 @@ def time_alignment(y_c, y, delay_frames, start, stop=None, search_frames=5, spli
         every candidate shift stays inside the record.
     spline : scipy.interpolate.CubicSpline, optional
         A precomputed spline of ``y`` over the sample index.
+    search_frames : float, optional
+        How far beyond ``[-delay_frames, 2 delay_frames]`` the shift is searched, in frames.
 
     Returns
     -------

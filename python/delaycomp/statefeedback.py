@@ -308,8 +308,14 @@ def five_point_gain(A, B, delay_s, H0, w0_rad_s, n_points=None):
     ----------
     A, B : arrays
         The delayed model (plant and Pade delay).
+    delay_s : float
+        The delay to predict over, seconds.
     H0 : LTI or callable
         Undelayed open loop; a callable takes w (rad/s) and returns H0(jw).
+    w0_rad_s : float
+        Highest matching frequency, rad/s; the points are w0 i/N, i = 1..N.
+    n_points : int, optional
+        N, the number of frequency points (default n/2: two real equations each).
     """
     A, B = _mats(A, B)
     n = A.shape[0]

@@ -204,6 +204,10 @@ def transition_expm(A, t, B=None, *, rtol=1e-10, on_inaccurate="warn"):
     t : float
         Time, s (>= 0).
     B : array (n,) or (n, m), optional
+    rtol : float, optional
+        Accepted relative error; a larger ``error_estimate`` warns or raises.
+    on_inaccurate : {'warn', 'raise', 'ignore'}, optional
+        What to do when the estimate exceeds ``rtol``.
 
     Returns
     -------
@@ -583,6 +587,14 @@ def transition_cayley_hamilton(A, t, B=None, *, rtol=1e-10, on_inaccurate="warn"
 
     Parameters
     ----------
+    A : array (n, n)
+    t : float
+        Time, s (>= 0).
+    B : array (n,) or (n, m), optional
+    rtol : float, optional
+        Accepted relative error; a larger ``error_estimate`` warns or raises.
+    on_inaccurate : {'warn', 'raise', 'ignore'}, optional
+        What to do when the estimate exceeds ``rtol``.
     cluster_tol : float
         Eigenvalues within ``cluster_tol * max(1, |lambda|)`` of each other are treated as
         one repeated eigenvalue (a defective matrix's computed eigenvalues scatter by about
