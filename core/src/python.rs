@@ -17,6 +17,46 @@ struct PyFilter {
     inner: Filter,
 }
 
+impl PyFilter {
+    /// Check the signal arrays of `process`: one per input, equal shapes that
+    /// fit the channel count, C-contiguous. Returns the shape and the slices.
+    fn check_signals<'a, 'py>(&self, signals: &'a [PyReadonlyArrayDyn<'py, f64>]) -> PyResult<(Vec<usize>, Vec<&'a [f64]>)> {
+        let inputs = self.inner.inputs();
+        if signals.len() != inputs.len() {
+            return Err(PyValueError::new_err(format!(
+                "process needs {} signal(s) {inputs:?}, got {}",
+                inputs.len(),
+                signals.len()
+            )));
+        }
+        let shape: Vec<usize> = signals[0].shape().to_vec();
+        let mut slices = Vec::with_capacity(signals.len());
+        for (i, s) in signals.iter().enumerate() {
+            if s.shape() != shape.as_slice() {
+                return Err(PyValueError::new_err(format!(
+                    "signal '{}' has shape {:?}, signal '{}' {:?}",
+                    inputs[i],
+                    s.shape(),
+                    inputs[0],
+                    shape
+                )));
+            }
+            slices.push(s.as_slice()?);
+        }
+        let nc = self.inner.channels();
+        match shape.len() {
+            1 if nc == 1 => {}
+            2 if shape[1] == nc => {}
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "signals of shape {shape:?} do not fit a filter of {nc} channel(s): use (n,) for one channel or (n, {nc})"
+                )))
+            }
+        }
+        Ok((shape, slices))
+    }
+}
+
 #[pymethods]
 impl PyFilter {
     #[new]
@@ -50,38 +90,7 @@ impl PyFilter {
         py: Python<'py>,
         signals: Vec<PyReadonlyArrayDyn<'py, f64>>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let ni = self.inner.inputs().len();
-        if signals.len() != ni {
-            return Err(PyValueError::new_err(format!(
-                "process needs {ni} signal(s) {:?}, got {}",
-                self.inner.inputs(),
-                signals.len()
-            )));
-        }
-        let shape: Vec<usize> = signals[0].shape().to_vec();
-        let mut slices: Vec<&[f64]> = Vec::with_capacity(ni);
-        for (i, s) in signals.iter().enumerate() {
-            if s.shape() != shape.as_slice() {
-                return Err(PyValueError::new_err(format!(
-                    "signal '{}' has shape {:?}, signal '{}' {:?}",
-                    self.inner.inputs()[i],
-                    s.shape(),
-                    self.inner.inputs()[0],
-                    shape
-                )));
-            }
-            slices.push(s.as_slice()?);
-        }
-        let nc = self.inner.channels();
-        match shape.len() {
-            1 if nc == 1 => {}
-            2 if shape[1] == nc => {}
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "signals of shape {shape:?} do not fit a filter of {nc} channel(s): use (n,) for one channel or (n, {nc})"
-                )))
-            }
-        }
+        let (shape, slices) = self.check_signals(&signals)?;
         let total: usize = shape.iter().product();
         let inner = &mut self.inner;
         let out = py.allow_threads(|| {
@@ -99,38 +108,7 @@ impl PyFilter {
         py: Python<'py>,
         signals: Vec<PyReadonlyArrayDyn<'py, f64>>,
     ) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
-        let ni = self.inner.inputs().len();
-        if signals.len() != ni {
-            return Err(PyValueError::new_err(format!(
-                "process needs {ni} signal(s) {:?}, got {}",
-                self.inner.inputs(),
-                signals.len()
-            )));
-        }
-        let shape: Vec<usize> = signals[0].shape().to_vec();
-        let mut slices: Vec<&[f64]> = Vec::with_capacity(ni);
-        for (i, s) in signals.iter().enumerate() {
-            if s.shape() != shape.as_slice() {
-                return Err(PyValueError::new_err(format!(
-                    "signal '{}' has shape {:?}, signal '{}' {:?}",
-                    self.inner.inputs()[i],
-                    s.shape(),
-                    self.inner.inputs()[0],
-                    shape
-                )));
-            }
-            slices.push(s.as_slice()?);
-        }
-        let nc = self.inner.channels();
-        match shape.len() {
-            1 if nc == 1 => {}
-            2 if shape[1] == nc => {}
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "signals of shape {shape:?} do not fit a filter of {nc} channel(s): use (n,) for one channel or (n, {nc})"
-                )))
-            }
-        }
+        let (shape, slices) = self.check_signals(&signals)?;
         let total: usize = shape.iter().product();
         let ncoef = self.inner.n_coefficients();
         let inner = &mut self.inner;
