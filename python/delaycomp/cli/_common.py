@@ -34,6 +34,12 @@ def run_handler(parser, args):
     except KeyboardInterrupt:
         print(f"delaycomp {args.command}: interrupted", file=sys.stderr)
         return 1
+    except BrokenPipeError:
+        # The reader went away (`delaycomp ... | head`): stop quietly, as Unix tools do.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     return 0 if rc is None else int(rc)
 
 
