@@ -256,6 +256,9 @@ def render_report(ev, runs, options=None, title="delaycomp offline evaluation"):
 def write_report(ev, runs, path, options=None, title="delaycomp offline evaluation"):
     """Write :func:`render_report` to ``path`` (one self-contained HTML file)."""
     text = render_report(ev, runs, options=options, title=title)
+    from pathlib import Path
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(text)
     return path

@@ -1,13 +1,139 @@
-"""`delaycomp simulate`: not implemented yet."""
+"""`delaycomp simulate`: fly piloted runs on a JSBSim (or linear) aircraft and write the
+recordings in the format the offline evaluation reads."""
 
-from ._common import UsageError
+import math
+import os
+
+from ._common import UsageError, print_json
+
+__all__ = ["register", "add_setup_args", "setup_from_args", "progress_bar"]
+
+
+def add_setup_args(p):
+    """The aircraft/pilot options shared by ``simulate``, ``experiment`` and ``demo``."""
+    from ..sim.aircraft import AIRCRAFT
+
+    p.add_argument("--aircraft", default="737",
+                   help=f"JSBSim aircraft ({', '.join(AIRCRAFT)}) or 'eq-2.11' (the report's linear roll "
+                   "model); default 737 (flaps 0.5, 2000 ft, 150 kt)")
+    p.add_argument("--frame-ms", type=float, default=1000 / 60,
+                   help="frame T in ms (default 16.667, 60 Hz); JSBSim runs 2 steps per frame")
+    p.add_argument("--pilot", choices=("crossover", "report"), default="crossover",
+                   help="McRuer crossover pilot adapted to the aircraft (default) or the report's Eq. (2.10)")
+    p.add_argument("--crossover", type=float, default=2.2, metavar="RAD_S",
+                   help="crossover frequency of the task axis, rad/s (default 2.2)")
+    p.add_argument("--pilot-delay-ms", type=float, default=200.0,
+                   help="crossover pilot's effective delay tau_e, ms (default 200)")
+    p.add_argument("--remnant", type=float, default=0.1,
+                   help="remnant power as a fraction of control power (default 0.1)")
+
+
+def setup_from_args(args):
+    """A :class:`delaycomp.sim.experiment.SimSetup` from the parsed options."""
+    from ..errors import DesignError
+    from ..sim.experiment import SimSetup
+
+    for name in ("frame_ms", "crossover", "pilot_delay_ms", "remnant"):
+        v = getattr(args, name)
+        if not math.isfinite(v) or v < 0 or (v == 0 and name in ("frame_ms", "crossover")):
+            raise UsageError(f"--{name.replace('_', '-')} must be a finite number > 0, got {v!r}")
+    try:
+        return SimSetup(aircraft=args.aircraft if args.aircraft == "eq-2.11" else args.aircraft.lower(),
+                        frame_s=args.frame_ms / 1e3, pilot=args.pilot,
+                        wc_rad_s=args.crossover, pilot_delay_s=args.pilot_delay_ms / 1e3,
+                        remnant_ratio=args.remnant)
+    except DesignError as e:
+        raise UsageError(str(e)) from None
+
+
+class progress_bar:
+    """A rich progress bar on stderr; ``bar(done, total)`` updates it. Disabled when
+    stderr is not a terminal and ``force`` is False."""
+
+    def __init__(self, label, total, enabled=True):
+        self.label, self.total, self.enabled = label, total, enabled
+        self._p = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self._p = Progress(TextColumn(self.label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                               console=Console(stderr=True), transient=True)
+            self._p.__enter__()
+            self._t = self._p.add_task("", total=self.total)
+        return self
+
+    def __call__(self, done, total):
+        if self._p is not None:
+            self._p.update(self._t, completed=done, total=total)
+
+    def __exit__(self, *exc):
+        if self._p is not None:
+            self._p.__exit__(*exc)
+        return False
 
 
 def register(sub):
     """Add the `simulate` subcommand."""
-    p = sub.add_parser("simulate", help="(not implemented yet)")
+    from ..sim.tasks import TASKS
+
+    p = sub.add_parser(
+        "simulate",
+        help="fly piloted runs (JSBSim) and write recordings (delaycomp-csv)",
+        description="Fly a task with a pilot model on a JSBSim aircraft and write one recording per run "
+        "(time, y, y', y'' from Appendix F, u) in the delaycomp-csv format that `delaycomp evaluate` reads, "
+        "with the linearized reference model (reference_model.json) beside them. Run i uses seed "
+        "SEED+i for the remnant, the turbulence and the task's random parameters.",
+    )
+    p.add_argument("--task", choices=TASKS, default="roll-tracking", help="task (default roll-tracking)")
+    p.add_argument("--runs", type=int, default=1, help="number of runs (default 1)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the first run (default 1)")
+    p.add_argument("--delay-ms", type=float, default=0.0,
+                   help="added visual delay in the loop, ms (rounded to whole frames; default 0)")
+    p.add_argument("--compensator", default="none", help="compensator in the visual path (default none)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="run length in s (default: the task's, 45-60 s)")
+    p.add_argument("-o", "--output", default="out/sim", metavar="DIR", help="output directory (default out/sim)")
+    p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--json", action="store_true", help="print one JSON document (list of runs)")
+    add_setup_args(p)
     p.set_defaults(func=_run)
 
 
 def _run(args):
-    raise UsageError("'simulate' is not implemented yet")
+    from ..sim.experiment import COMPENSATORS, prepare, record_runs
+
+    if args.runs < 1:
+        raise UsageError(f"--runs must be >= 1, got {args.runs}")
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    if not math.isfinite(args.delay_ms) or args.delay_ms < 0:
+        raise UsageError(f"--delay-ms must be a finite number >= 0, got {args.delay_ms!r}")
+    if args.compensator not in COMPENSATORS:
+        raise UsageError(f"--compensator must be one of {', '.join(COMPENSATORS)}; got {args.compensator!r}")
+    if args.aircraft == "eq-2.11" and args.task == "pitch-tracking":
+        raise UsageError("--aircraft eq-2.11 has only the roll axis; use a roll task")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise UsageError(f"--duration must be a finite number > 0, got {args.duration!r}")
+    setup = setup_from_args(args)
+    if os.path.exists(args.output) and not os.path.isdir(args.output):
+        raise UsageError(f"-o {args.output}: exists and is not a directory")
+    n = int(round(args.delay_ms / 1e3 / setup.frame_s))
+    prepared = prepare(setup)
+    seeds = [args.seed + i for i in range(args.runs)]
+    with progress_bar("simulating", len(seeds), enabled=not args.json) as bar:
+        rows = record_runs(prepared, args.task, seeds, args.output, delay_frames=n, compensator=args.compensator,
+                           jobs=args.jobs, progress=bar, duration_s=args.duration)
+    if args.json:
+        print_json({"aircraft": setup.aircraft, "task": args.task, "delay_frames": n,
+                    "delay_ms": n * setup.frame_s * 1e3, "output": args.output, "runs": rows})
+        return 0
+    print(f"{len(rows)} run(s) of {args.task} on {setup.aircraft}, added delay {n} frames "
+          f"({n * setup.frame_s * 1e3:.4g} ms), written to {args.output}/")
+    print(f"{'file':<44} {'seed':>4} {'RMSE deg':>9} {'stick rms':>9} {'w_c rad/s':>9} {'PM deg':>7}")
+    for r in rows:
+        print(f"{os.path.basename(r['file']):<44} {r['seed']:>4} {r['rmse_deg']:>9.3f} {r['stick_rms']:>9.3f} "
+              f"{r['crossover_rad_s']:>9.3f} {r['phase_margin_deg']:>7.1f}")
+    return 0
