@@ -14,17 +14,10 @@ import numpy as np
 
 import delaycomp as dc
 
+from _common import best_of
+
 T = 1 / 60
 ALGS = ["rls", "rls_forgetting", "kaczmarz", "sa", "sa_forgetting", "lms", "robbins_monro"]
-
-
-def best_of(fn, repeat):
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def core_ns(filt, signals, total, chunk=100_000):
@@ -77,7 +70,6 @@ def main():
     ap.add_argument("--windup", action="store_true", help="also run the 10^7-sample wind-up check")
     args = ap.parse_args()
     N = 100_000 if args.quick else args.samples
-    rep = 2 if args.quick else 5
     n_slow = 5_000 if args.quick else 20_000
     n = 12
     y, v = signal(N)

@@ -6,7 +6,6 @@ Run: .venv/bin/python bench/filters.py [--samples N] [--quick]
 """
 
 import argparse
-import time
 
 import numpy as np
 from scipy import signal
@@ -16,16 +15,9 @@ from delaycomp.delay import discrete_pade
 from delaycomp.leadlag import discretize_leadlag
 from delaycomp.mcfarland import sinusoidal_tuning
 
+from _common import best_of
+
 T = 1 / 60
-
-
-def best_of(fn, repeat):
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def py_iir(b, a, x):

@@ -8,7 +8,7 @@ here = Path(__file__).resolve().parent
 extra = sys.argv[1:]
 failed = []
 for script in sorted(here.glob("*.py")):
-    if script.name == "run_all.py":
+    if script.name == "run_all.py" or script.name.startswith("_"):
         continue
     print(f"\n=== bench/{script.name} ===", flush=True)
     if subprocess.run([sys.executable, str(script), *extra]).returncode:

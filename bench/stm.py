@@ -16,7 +16,6 @@ import os
 for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-import time  # noqa: E402
 import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -24,15 +23,7 @@ import numpy as np  # noqa: E402
 from delaycomp import refmodels, statespace, stm  # noqa: E402
 from delaycomp.errors import DesignError  # noqa: E402
 
-
-def best_of(fn, repeat, number):
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / number)
-    return best
+from _common import best_of  # noqa: E402
 
 
 def matrices():

@@ -344,3 +344,19 @@ def test_cli_coefficients_json(capsys):
     for a in ("rls", "rls-forgetting", "sa", "td-ls"):
         assert by[a]["sum"] == pytest.approx(0.2, abs=0.01), a
     assert main(["coefficients", f, "--algorithms", "nope"]) == 2
+
+
+@pytest.mark.skipif(not DATA.is_dir(), reason=f"recorded tracking runs not found at {DATA}")
+def test_cli_coefficients_tables(capsys):
+    from delaycomp.cli import main
+    from delaycomp.readers import read_run
+
+    files = [str(f) for f in sorted(DATA.glob("*.csv"))[:2]]
+    assert main(["coefficients", *files, "--algorithms", "mcfarland,td-ls"]) == 0
+    out = capsys.readouterr().out
+    assert "mean over 2 runs" in out
+    # one row per run and one in the mean table
+    assert out.count("mcfarland") == 3 and out.count("td-ls") == 3
+    run = read_run(files[0])
+    b = sinusoidal_tuning(12 * run.frame_s, run.frame_s).b
+    assert all(f"{x:.4f}" in out for x in b) and f"{sum(b):.4f}" in out

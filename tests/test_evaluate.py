@@ -152,6 +152,22 @@ def test_oracle_bounds_its_family():
     assert P.get("oracle").causal is False
 
 
+@pytest.mark.filterwarnings("ignore:.*non-finite u sample")
+def test_state_oracle_holds_a_nonfinite_u_sample():
+    """A non-finite u is held at the last finite value, in the oracle's fit and in the
+    integral of u it predicts with alike: E equals that of the run with u held by hand."""
+    run = _synthetic(4)
+    k = 500
+    held, bad = run.u.copy(), run.u.copy()
+    held[k] = held[k - 1]
+    bad[k] = np.nan
+    E = {}
+    for name, u in (("held", held), ("nan", bad)):
+        r = Run(run.t, run.y, run.dy, run.ddy, u, frame_s=run.frame_s, meta=run.meta)
+        E[name] = evaluate_run(r, ["oracle-state"], [6])[0]["gain_error_index"]
+    assert E["nan"] == pytest.approx(E["held"], rel=1e-9)
+
+
 def test_sweep_table_json_and_parallel_equal_serial():
     runs = [_synthetic(s, seconds=20) for s in range(3)]
     preds = ["none", "mcfarland", "extrapolator", "oracle"]

@@ -104,7 +104,7 @@ def test_fast_and_augmented_discrete_responses_agree():
     P = rate_output(pilot_model() * aircraft_model())
     T = 0.016
     z = np.exp(1j * W * T)
-    for tau in (0.3, 0.308, 0.5):
+    for tau in (0.0, 0.3, 0.308, 20 * T, 0.5):  # fractional and whole-frame delays
         aug = zoh_with_input_delay(P, tau, T)
         fast = _zoh_delay_eval(P, tau, T)(z)
         for i in range(2):
@@ -304,10 +304,9 @@ def test_state_prediction_before_delay_compensates_200_400_fails_800():
 
 
 def test_sobiski_cardullo_compensates_200_400_fails_800():
-    statespace = pytest.importorskip("delaycomp.statespace", reason="delaycomp.statespace.sobiski_cardullo missing")
-    if not hasattr(statespace, "sobiski_cardullo"):
-        pytest.skip("delaycomp.statespace.sobiski_cardullo missing")
     import warnings
+
+    from delaycomp import statespace
 
     def make(P, td):
         with warnings.catch_warnings():

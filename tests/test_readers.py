@@ -249,6 +249,11 @@ def test_empty_files(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(DataError, match="nope.csv: no such file"):
         read_run(tmp_path / "nope.csv")
+    for fmt in ("ulog", "dataflash"):
+        with pytest.raises(DataError, match=r"nope\.log: no such file"):
+            read_run(tmp_path / "nope.log", format=fmt)
+        with pytest.raises(DataError, match="axis must be 'roll' or 'pitch', got 'yaw'"):
+            read_run(tmp_path / "nope.log", format=fmt, axis="yaw")
 
 
 def _ulog_bytes():
@@ -317,10 +322,9 @@ def test_ulog_synthetic_and_corrupted(tmp_path):
     with pytest.raises(DataError, match=r"good\.ulg: no body rates"):
         read_run(good, format="ulog")
     raw = _ulog_bytes()
-    bad = bytearray(raw)
-    bad[200] = 0x7F  # an invalid message type in the middle of the stream
     p = tmp_path / "bad.ulg"
-    # find the offset the scanner will report: walk the messages to the one containing byte 200
+    # an invalid message type in the middle of the stream: in the header of the
+    # message containing byte 200 (walk the messages to find its offset)
     off = 16
     while True:
         size = int.from_bytes(raw[off:off + 2], "little")

@@ -1,5 +1,6 @@
 """Tests of delaycomp.refmodels: the library, bandwidths, JSON files, the JSBSim models."""
 
+import dataclasses
 import doctest
 import importlib.util
 import json
@@ -157,8 +158,8 @@ def test_refmodel_validation():
     assert m.num == (1.5,) and m.den == (1.0, 2.0, 1.0) and m.bandwidth_kind == "open-loop"
     # 1/(s+1)^2: |G| = 1/(1 + w^2) = 10^(-3/20)  ->  w = sqrt(10^(3/20) - 1)
     assert m.bandwidth_rad_s == pytest.approx(math.sqrt(10 ** 0.15 - 1), rel=1e-10)
-    with pytest.raises(Exception):
-        m.name = "y"  # frozen
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.name = "y"
 
 
 # ------------------------------------------------------------- JSBSim-derived models
@@ -340,4 +341,5 @@ def test_closed_loop_bandwidth_sign_convention():
 
 
 def test_doctests():
-    assert doctest.testmod(R, raise_on_error=False).failed == 0
+    result = doctest.testmod(R, raise_on_error=False)
+    assert result.attempted > 0 and result.failed == 0

@@ -68,15 +68,16 @@ def test_repeated_poles_are_placed():
         K = f(A, B, poles)
         # Characteristic polynomial (s + 2)^3: compare coefficients, not the sensitive roots.
         assert np.allclose(np.poly(A - B @ K), np.poly(poles), atol=1e-9)
-    with pytest.raises(Exception):  # the Schur-based place refuses repeated poles (why the report wrote its own)
+    with pytest.raises(ValueError, match="repeated"):  # the Schur-based place refuses them (why the report wrote its own)
         control.place(A, B, poles)
 
 
 def test_bad_pole_inputs():
     A = np.diag([-1.0, -2.0])
     B = np.array([[1.0], [1.0]])
-    with pytest.raises(DesignError, match="elements"):
-        acker(A, B, [-1.0])
+    for f in (acker, place_poles):
+        with pytest.raises(DesignError, match="poles must have 2 elements"):
+            f(A, B, [-1.0])
     with pytest.raises(DesignError, match="conjugation"):
         place_poles(A, B, [-1 + 1j, -3.0])
     with pytest.raises(DesignError, match="eigenvalue of A"):

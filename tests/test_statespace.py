@@ -238,13 +238,6 @@ def test_causality():
     assert not np.allclose(base[150:], alt[150:])
 
 
-def _has_core_kinds():
-    from delaycomp import filters
-
-    return hasattr(filters, "StateSpaceCoefficients") and hasattr(filters, "StateSpaceFull")
-
-
-@pytest.mark.skipif(not _has_core_kinds(), reason="Rust core has no state-space kinds in this build")
 @pytest.mark.parametrize("model", ["model-ii", "737-pitch", "A3"])
 def test_rust_core_equals_numpy_reference(model):
     from delaycomp import filters
@@ -325,6 +318,8 @@ def test_discrete_reference_predictor_eq_4_47_and_exactness():
     np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
     with pytest.raises(DesignError, match="whole number"):
         ss.discrete_reference_predictor("model-ii", 0.190, T)
+    with pytest.raises(DesignError, match="strictly proper"):
+        ss.DiscreteReferencePredictor([1.0, 0.5], [1.0, -0.5], 1)
 
 
 # ---------------------------------------------------------------- Sobiski/Cardullo
@@ -411,11 +406,10 @@ def test_cli_json_loads_as_filter(capsys):
     np.testing.assert_allclose(doc["c"], [0.98276, 0.17803, 0.011331, 0.0083670, 0.027203], rtol=2e-5)
     assert doc["kind"] == "state_space_coeff" and doc["den"][0] == 1.0 and doc["num"] == list(MODEL_II.num)
     assert "bandwidth_rad_s" in doc and doc["frame_s"] == 0.016
-    if _has_core_kinds():
-        from delaycomp import filters
+    from delaycomp import filters
 
-        f = filters.load_filter(out)
-        np.testing.assert_allclose(f.c, doc["c"])
+    f = filters.load_filter(out)
+    np.testing.assert_allclose(f.c, doc["c"])
     rc, out = _cli("design", "state-space", "--reference-model", "model-ii", "--delay", "0.186", "--approx",
                    "taylor", "--json")
     np.testing.assert_allclose(json.loads(out)["c"], ss.taylor_coefficients(MODEL_II.num, MODEL_II.den, 0.186))

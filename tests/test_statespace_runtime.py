@@ -143,7 +143,7 @@ def test_core_errors_name_the_key(design, key):
 
 
 def test_wrapper_validation():
-    with pytest.raises(DesignError, match="c"):
+    with pytest.raises(DesignError, match="c must have 5 elements"):
         dc.StateSpaceCoefficients([1, 2, 3], T)
     with pytest.raises(DesignError, match="frame_s"):
         dc.StateSpaceCoefficients([1, 2, 3, 4, 5], 0)

@@ -8,25 +8,14 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from delaycomp import refmodels, stm
+from delaycomp import refmodels, statespace, stm
 from delaycomp.errors import DesignError
-
-
-def _observable(num, den):
-    den = np.asarray(den, float) / den[0]
-    num = np.asarray(num, float) / den[0]
-    n = den.size - 1
-    A = np.zeros((n, n))
-    A[:, 0] = -den[1:]
-    A[:-1, 1:] = np.eye(n - 1)
-    B = np.zeros(n)
-    B[n - num.size:] = num
-    return A, B
 
 
 def _model_ii():
     m = refmodels.get("model-ii")
-    return _observable(m.num, m.den)
+    A, B, _ = statespace.observable_form(m.num, m.den)
+    return A, B
 
 
 def _twelve_state():

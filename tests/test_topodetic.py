@@ -216,7 +216,8 @@ def test_latlon_accelerations_exact_form_matches_sympy_and_report_form_is_close(
 
 
 def test_doctests():
-    assert doctest.testmod(T, raise_on_error=False).failed == 0
+    result = doctest.testmod(T, raise_on_error=False)
+    assert result.attempted > 0 and result.failed == 0
 
 
 # --------------------------------------------------------------------------- JSBSim

@@ -238,8 +238,13 @@ def fd_cost(b, delay_s, frame_s, w_rad_s=None, plant=None, pilot=None):
     ``H_McF(z) = T/2 (1 + z^-1)/(1 - z^-1) + sum_k b_k z^-k`` (Eq. (4.5) with
     the integration corrected). Arguments as in :func:`fd_responses`.
     """
-    b = np.asarray(b, dtype=float).reshape(-1)
     _, z, hd, h0 = fd_responses(delay_s, frame_s, w_rad_s, plant, pilot)
+    return _fd_cost(b, z, hd, h0, frame_s)
+
+
+def _fd_cost(b, z, hd, h0, frame_s):
+    """Cost (4.3) from the responses of :func:`fd_responses`."""
+    b = np.asarray(b, dtype=float).reshape(-1)
     hm = _integrator(z, frame_s) + sum(bk * z ** (-k) for k, bk in enumerate(b))
     return float(0.5 * np.sum(np.abs(hd * hm - h0) ** 2))
 
@@ -271,4 +276,4 @@ def fd_least_squares(delay_s, frame_s, w_rad_s=None, plant=None, pilot=None, tap
     A = np.vstack([cols.real, cols.imag])
     rhs = np.concatenate([ht.real, ht.imag])
     b, *_ = np.linalg.lstsq(A, rhs, rcond=None)
-    return FdLeastSquares(b, fd_cost(b, delay_s, frame_s, w, plant, pilot), w, float(delay_s), float(frame_s))
+    return FdLeastSquares(b, _fd_cost(b, z, hd, h0, frame_s), w, float(delay_s), float(frame_s))

@@ -72,8 +72,8 @@ def delay_frames_from_ms(delay_ms, frame_s):
 def _signals(run):
     out = {"x": run.y, "y": run.y, "dy": run.dy, "ddy": run.ddy, "u": run.u}
     if run.u is not None:
-        u = np.where(np.isfinite(run.u), run.u, 0.0)
-        out["iu"] = np.concatenate(([0.0], np.cumsum(0.5 * (u[1:] + u[:-1]) * run.frame_s)))
+        # the same integral of u as the state-family oracle is fitted on
+        out["iu"] = P._integral_u(run)
     return out
 
 
@@ -322,10 +322,9 @@ class Evaluation:
     records : tuple of dict
         Keys :data:`RECORD_KEYS`.
     predictors : tuple of str
-    delays_frames : tuple
-        Per run, the delays evaluated (same for runs of equal frame).
     config : dict
-        Warm-up, mu, options, requested delays.
+        Warm-up, mu, options, requested delays, and under ``delays_frames``
+        the delays evaluated per run (the same for runs of equal frame).
     """
 
     records: tuple
@@ -453,12 +452,7 @@ def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s
         per_run = [tuple(int(d) for d in delays_frames)] * len(runs)
     jobs = max(1, int(jobs))
     # import the design modules (python-control, ~2 s) once here, before forking workers
-    from . import mcfarland  # noqa: F401
-
-    try:
-        from . import statespace  # noqa: F401
-    except ImportError:
-        pass
+    from . import mcfarland, statespace  # noqa: F401
     results = [None] * len(runs)
     prog = _Progress(len(runs), progress)
     args = [(r, predictors, d, warmup_s, options, spike_mu, spectra) for r, d in zip(runs, per_run)]

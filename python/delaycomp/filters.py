@@ -178,10 +178,14 @@ class Filter:
         numpy.ndarray
             The output, in the shape of the inputs.
         """
+        return self._process_with(self._core.process, signals, named)
+
+    def _process_with(self, core_process, signals, named):
+        """Check ``signals``/``named`` and run them, as float64 arrays, through ``core_process``."""
         sig = self._signals(signals, named, "process")
         arrays = [np.ascontiguousarray(s, dtype=np.float64) for s in sig]
         try:
-            return self._core.process(arrays)
+            return core_process(arrays)
         except ValueError as e:
             raise ValueError(str(e)) from None
 
@@ -468,12 +472,7 @@ class AdaptivePredictor(Filter):
         """
         if not history:
             return super().process(*signals, **named)
-        sig = self._signals(signals, named, "process")
-        arrays = [np.ascontiguousarray(s, dtype=np.float64) for s in sig]
-        try:
-            return self._core.process_history(arrays)
-        except ValueError as e:
-            raise ValueError(str(e)) from None
+        return self._process_with(self._core.process_history, signals, named)
 
 
 class _StateSpaceBase(Filter):

@@ -130,6 +130,33 @@ def rate_output(sys):
     return control.ss(A, B, np.vstack([C, C @ A]), np.vstack([[0.0], C @ B]))
 
 
+def _phi_gamma(A, B, h):
+    """(e^{A h}, int_0^h e^{A s} ds B) from one matrix exponential (Van Loan's block form)."""
+    n = A.shape[0]
+    m = np.zeros((n + 1, n + 1))
+    m[:n, :n] = A * h
+    m[:n, n:] = B * h
+    e = scipy.linalg.expm(m)
+    return e[:n, :n], e[:n, n:]
+
+
+def _zoh_delay_parts(A, B, tau, T):
+    """Phi, Gamma_b, Gamma_a, d, f of the ZOH model with input delay tau = d T + f.
+
+    See :func:`zoh_with_input_delay`; Gamma_a is zero when f = 0.
+    """
+    d = int(math.floor(tau / T + 1e-9))
+    f = tau - d * T
+    if f < 1e-12 * T:
+        f = 0.0
+    Phi, gam_b = _phi_gamma(A, B, T)
+    if f == 0.0:
+        return Phi, gam_b, np.zeros_like(gam_b), d, f
+    phi_tf, gam_b = _phi_gamma(A, B, T - f)
+    _, gam_f = _phi_gamma(A, B, f)
+    return Phi, gam_b, phi_tf @ gam_f, d, f
+
+
 def zoh_with_input_delay(sys, delay_s, frame_s):
     """Exact ZOH discretization of a continuous model with an input delay.
 
@@ -166,28 +193,9 @@ def zoh_with_input_delay(sys, delay_s, frame_s):
         raise DesignError("zoh_with_input_delay needs a single-input model")
     A, B, C, D = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D))
     n = A.shape[0]
-    d = int(math.floor(tau / T + 1e-9))
-    f = tau - d * T
-    if f < 1e-12 * T:
-        f = 0.0
-
-    def phi_gam(h):
-        m = np.zeros((n + 1, n + 1))
-        m[:n, :n] = A * h
-        m[:n, n:] = B * h
-        e = scipy.linalg.expm(m)
-        return e[:n, :n], e[:n, n:]
-
-    Phi, _ = phi_gam(T)
-    if f == 0.0:
-        _, gam_b = phi_gam(T)
-        gam_a = np.zeros((n, 1))
-        m_hist = d  # states u_{k-1}..u_{k-d}
-    else:
-        phi_tf, gam_b = phi_gam(T - f)
-        _, gam_f = phi_gam(f)
-        gam_a = phi_tf @ gam_f
-        m_hist = d + 1  # states u_{k-1}..u_{k-d-1}
+    Phi, gam_b, gam_a, d, f = _zoh_delay_parts(A, B, tau, T)
+    # History states u_{k-1}..u_{k-d} (f = 0) or u_{k-1}..u_{k-d-1} (f > 0).
+    m_hist = d if f == 0.0 else d + 1
     N = n + m_hist
     Ad = np.zeros((N, N))
     Bd = np.zeros((N, 1))
@@ -226,27 +234,7 @@ def _zoh_delay_eval(sys, delay_s, frame_s):
     """
     ss = _as_ss(sys)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D))
-    T, tau = float(frame_s), float(delay_s)
-    n = A.shape[0]
-    d = int(math.floor(tau / T + 1e-9))
-    f = tau - d * T
-    if f < 1e-12 * T:
-        f = 0.0
-
-    def phi_gam(h):
-        m = np.zeros((n + 1, n + 1))
-        m[:n, :n] = A * h
-        m[:n, n:] = B * h
-        e = scipy.linalg.expm(m)
-        return e[:n, :n], e[:n, n:]
-
-    Phi, gam_b = phi_gam(T - f)
-    if f:
-        _, gam_f = phi_gam(f)
-        gam_a = Phi @ gam_f
-        Phi = phi_gam(T)[0]
-    else:
-        gam_a = np.zeros((n, 1))
+    Phi, gam_b, gam_a, d, f = _zoh_delay_parts(A, B, float(delay_s), float(frame_s))
     j_out = d if f == 0.0 else d + 1
     lam, V = np.linalg.eig(Phi)
     CV = C @ V
@@ -436,6 +424,23 @@ class LoopAnalysis:
         d = asdict(self)
         d["crossovers_rad_s"] = list(self.crossovers_rad_s)
         return d
+
+
+def _analysis(m, bw_rad_s, direct_s, direct_method, stable, delay_model):
+    """LoopAnalysis from a :func:`margins_from_response` dict ``m`` (t_d = PM / w_c, Eq. (2.12))."""
+    return LoopAnalysis(
+        crossover_rad_s=m["crossover_rad_s"],
+        phase_margin_deg=m["phase_margin_deg"],
+        gain_margin_db=m["gain_margin_db"],
+        phase_crossover_rad_s=m["phase_crossover_rad_s"],
+        closed_loop_bandwidth_rad_s=bw_rad_s,
+        max_tolerable_delay_s=math.radians(m["phase_margin_deg"]) / m["crossover_rad_s"],
+        max_tolerable_delay_direct_s=direct_s,
+        direct_method=direct_method,
+        stable=stable,
+        crossovers_rad_s=m["crossovers_rad_s"],
+        delay_model=delay_model,
+    )
 
 
 @dataclass(frozen=True)
@@ -658,19 +663,7 @@ class Loop:
         m = margins_from_response(self.open_loop, w, self.loop_delay_s)
         bw = closed_loop_bandwidth(lambda x: self.closed_loop(x, "y"), w)
         direct = math.nan if direct_method is None else self.max_tolerable_delay_direct(direct_method)
-        return LoopAnalysis(
-            crossover_rad_s=m["crossover_rad_s"],
-            phase_margin_deg=m["phase_margin_deg"],
-            gain_margin_db=m["gain_margin_db"],
-            phase_crossover_rad_s=m["phase_crossover_rad_s"],
-            closed_loop_bandwidth_rad_s=bw,
-            max_tolerable_delay_s=math.radians(m["phase_margin_deg"]) / m["crossover_rad_s"],
-            max_tolerable_delay_direct_s=direct,
-            direct_method=str(direct_method),
-            stable=self.stable(),
-            crossovers_rad_s=m["crossovers_rad_s"],
-            delay_model="exact",
-        )
+        return _analysis(m, bw, direct, str(direct_method), self.stable(), "exact")
 
     def analyze_pade(self, order=2, w_rad_s=None):
         """Table 2.1 quantities with every delay replaced by a Pade model of ``order``.
@@ -894,19 +887,8 @@ class DiscreteLoop:
         w = np.logspace(-3, math.log10(nyq * 0.999), 4001) if w_rad_s is None else np.asarray(w_rad_s, float)
         m = margins_from_response(self.open_loop, w, self.delay_s + self.pilot_delay_s)
         bw = closed_loop_bandwidth(lambda x: self.closed_loop(x, "y"), w)
-        return LoopAnalysis(
-            crossover_rad_s=m["crossover_rad_s"],
-            phase_margin_deg=m["phase_margin_deg"],
-            gain_margin_db=m["gain_margin_db"],
-            phase_crossover_rad_s=m["phase_crossover_rad_s"],
-            closed_loop_bandwidth_rad_s=bw,
-            max_tolerable_delay_s=math.radians(m["phase_margin_deg"]) / m["crossover_rad_s"],
-            max_tolerable_delay_direct_s=self.max_tolerable_delay_direct() if direct else math.nan,
-            direct_method="zoh-modified-z-poles",
-            stable=self.stable(),
-            crossovers_rad_s=m["crossovers_rad_s"],
-            delay_model=f"zoh T={self.frame_s}",
-        )
+        direct_s = self.max_tolerable_delay_direct() if direct else math.nan
+        return _analysis(m, bw, direct_s, "zoh-modified-z-poles", self.stable(), f"zoh T={self.frame_s}")
 
     def step(self, duration_s=10.0):
         """Closed-loop unit-step response at the frames (y and y_c)."""

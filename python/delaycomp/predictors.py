@@ -255,9 +255,8 @@ def _oracle(frame_s, n, run, options):
 def _oracle_state(frame_s, n, run, options):
     if run is None:
         raise PredictorUnavailable("the oracle is fitted on the run and needs it")
-    names_, c = oracle_state_coefficients(run, n, start=int(options.get("start", 0)))
-    f = LinearCombination(("y", "dy", "ddy", "u", "iu"), c)
-    return f
+    _, c = oracle_state_coefficients(run, n, start=int(options.get("start", 0)))
+    return LinearCombination(("y", "dy", "ddy", "u", "iu"), c)
 
 
 REGISTRY = {

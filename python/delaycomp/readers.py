@@ -426,6 +426,43 @@ def _strict(t, *vals):
 _ULOG_TYPES = frozenset(b"BFIMPQARDLCSO")
 
 
+def _check_log(path, axis):
+    """Path string and size of a flight log to read for ``axis``, or a DataError."""
+    path_s = os.fspath(path)
+    if axis not in ("roll", "pitch"):
+        raise DataError(f"axis must be 'roll' or 'pitch', got {axis!r}")
+    if not os.path.exists(path_s):
+        raise DataError(f"{path_s}: no such file")
+    size = os.path.getsize(path_s)
+    if size == 0:
+        raise DataError(f"{path_s}: empty file (0 bytes)")
+    return path_s, size
+
+
+def _resampled_run(path_s, fmt, what, names, streams, grid, frame_s, axis, src, signals, tol):
+    """The Run of a flight log's streams interpolated onto ``grid``, with the warning that says so.
+
+    ``names`` label ``streams`` (their time stamps) in the warning and in
+    ``meta['resampled']``; ``signals`` are (y, dy, ddy, u) on the grid.
+    """
+    rates = ", ".join(f"{n} {1 / np.median(np.diff(s)):.3g} Hz" for n, s in zip(names, streams))
+    # stacklevel/_warn_level count this helper, the reader and read_run.
+    warnings.warn(
+        f"{path_s}: {what} streams ({rates}) interpolated onto a common uniform {1 / frame_s:.4g} Hz grid "
+        f"({grid.size} samples from t = {grid[0]:.6g} s)",
+        stacklevel=4,
+    )
+    meta = {
+        "format": fmt,
+        "source": path_s,
+        "axis": axis,
+        "columns": src,
+        "units": {"y": "rad", "dy": "rad/s", "ddy": "rad/s^2", "u": "norm"},
+        "resampled": {"frame_s": frame_s, "method": "linear", "streams": rates},
+    }
+    return Run(grid, *signals, frame_s=frame_s, meta=meta, uniform_tolerance=tol, _warn_level=6)
+
+
 def _scan_ulog(path, size):
     """Walk the ULog message stream (16-byte header, then messages of
     ``uint16 size, uint8 type, payload``). Returns None if every message is
@@ -468,14 +505,7 @@ def _read_ulog(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, s
     """
     from pyulog import ULog
 
-    path_s = os.fspath(path)
-    if axis not in ("roll", "pitch"):
-        raise DataError(f"axis must be 'roll' or 'pitch', got {axis!r}")
-    if not os.path.exists(path_s):
-        raise DataError(f"{path_s}: no such file")
-    size = os.path.getsize(path_s)
-    if size == 0:
-        raise DataError(f"{path_s}: empty file (0 bytes)")
+    path_s, size = _check_log(path, axis)
     with open(path_s, "rb") as fh:
         head = fh.read(16)
     if head[:7] != b"ULog\x01\x12\x35":
@@ -555,21 +585,8 @@ def _read_ulog(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, s
         src["ddy"] = "derivative of dy"
     y, dy, ddy = (phi_g, dphi, ddphi) if axis == "roll" else (theta_g, dtheta, ddtheta)
     u = gi(man[0], man[1]) if man is not None else None
-    rates = ", ".join(f"{n} {1 / np.median(np.diff(s)):.3g} Hz" for n, s in zip(("attitude", "rates", "accel/stick", "stick"), streams))
-    warnings.warn(
-        f"{path_s}: ULog streams ({rates}) interpolated onto a common uniform {1 / frame_s:.4g} Hz grid "
-        f"({grid.size} samples from t = {grid[0]:.6g} s)",
-        stacklevel=3,
-    )
-    meta = {
-        "format": "ulog",
-        "source": path_s,
-        "axis": axis,
-        "columns": src,
-        "units": {"y": "rad", "dy": "rad/s", "ddy": "rad/s^2", "u": "norm"},
-        "resampled": {"frame_s": frame_s, "method": "linear", "streams": rates},
-    }
-    return Run(grid, y, dy, ddy, u, frame_s=frame_s, meta=meta, uniform_tolerance=tol, _warn_level=5)
+    return _resampled_run(path_s, "ulog", "ULog", ("attitude", "rates", "accel/stick", "stick"), streams,
+                          grid, frame_s, axis, src, (y, dy, ddy, u), tol)
 
 
 def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, **_):
@@ -584,13 +601,7 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
     """
     from pymavlink import mavutil
 
-    path_s = os.fspath(path)
-    if axis not in ("roll", "pitch"):
-        raise DataError(f"axis must be 'roll' or 'pitch', got {axis!r}")
-    if not os.path.exists(path_s):
-        raise DataError(f"{path_s}: no such file")
-    if os.path.getsize(path_s) == 0:
-        raise DataError(f"{path_s}: empty file (0 bytes)")
+    path_s, _ = _check_log(path, axis)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -648,23 +659,9 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
         dphi, dtheta = body_to_euler_rates(phi, theta, gi(rate[0], rate[1]), gi(rate[0], rate[2]), gi(rate[0], rate[3]))
     y, dy = (phi, dphi) if axis == "roll" else (theta, dtheta)
     u = (gi(rc[0], rc[1]) - 1500.0) / 500.0 if rc is not None else None
-    rates = ", ".join(f"{n} {1 / np.median(np.diff(s)):.3g} Hz" for n, s in zip(("ATT", "rate", "RCIN"), streams))
-    warnings.warn(
-        f"{path_s}: dataflash streams ({rates}) interpolated onto a common uniform {1 / frame_s:.4g} Hz grid "
-        f"({grid.size} samples from t = {grid[0]:.6g} s)",
-        stacklevel=3,
-    )
     src["ddy"] = "derivative of dy"
-    meta = {
-        "format": "dataflash",
-        "source": path_s,
-        "axis": axis,
-        "columns": src,
-        "units": {"y": "rad", "dy": "rad/s", "ddy": "rad/s^2", "u": "norm"},
-        "resampled": {"frame_s": frame_s, "method": "linear", "streams": rates},
-    }
-    return Run(grid, y, dy, np.gradient(dy, grid), u, frame_s=frame_s, meta=meta, uniform_tolerance=tol,
-               _warn_level=5)
+    return _resampled_run(path_s, "dataflash", "dataflash", ("ATT", "rate", "RCIN"), streams,
+                          grid, frame_s, axis, src, (y, dy, np.gradient(dy, grid), u), tol)
 
 
 _READERS = {

@@ -247,11 +247,14 @@ class RefModel:
         num, den = _normalise(self.num, self.den, where=f"reference model {self.name!r}")
         object.__setattr__(self, "num", num)
         object.__setattr__(self, "den", den)
+        if self.bandwidth_kind and self.bandwidth_rad_s is not None:
+            return
+        g = self.tf()
         if not self.bandwidth_kind:
-            object.__setattr__(self, "bandwidth_kind", bandwidth_kind(self.tf()))
+            object.__setattr__(self, "bandwidth_kind", bandwidth_kind(g))
         if self.bandwidth_rad_s is None:
             try:
-                bw = bandwidth(self.tf(), kind=self.bandwidth_kind)
+                bw = bandwidth(g, kind=self.bandwidth_kind)
             except DesignError:
                 bw = math.nan
             object.__setattr__(self, "bandwidth_rad_s", float(bw))

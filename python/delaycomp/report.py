@@ -80,6 +80,7 @@ def _time_figures(run, n, preds, options):
     out = []
     if not series:
         return out
+    comp = {p: compensate(yp, n) for p, yp in series.items()}  # y_c of each predictor
     t = run.t
     # zoom on the largest McFarland (or first predictor) spike after the warm-up, as in Figs. 3.9, 4.2
     key = "mcfarland" if "mcfarland" in series else next(iter(series))
@@ -90,7 +91,7 @@ def _time_figures(run, n, preds, options):
     if r.max() >= 2.5:
         k = int(np.argmax(r))
     else:  # no spike: zoom on the largest compensation error instead
-        err = np.abs(compensate(series[key], n) - run.y)
+        err = np.abs(comp[key] - run.y)
         err[: w0] = 0
         k = int(np.argmax(err))
         what = f"largest {key} error |y_c - y|; no spike r_d >= 2.5"
@@ -100,8 +101,8 @@ def _time_figures(run, n, preds, options):
     fig, axes = plt.subplots(2, 1, figsize=(11, 7))
     for ax, sl, title in ((axes[0], slice(0, run.n), "whole run"), (axes[1], slice(lo, hi), f"zoom at t = {t[k]:.2f} s ({what})")):
         ax.plot(t[sl], run.y[sl], "k", lw=2, label="y (undelayed)")
-        for p, yp in series.items():
-            ax.plot(t[sl], compensate(yp, n)[sl], lw=1, color=colors[p],
+        for p, yc in comp.items():
+            ax.plot(t[sl], yc[sl], lw=1, color=colors[p],
                     label=f"{p}: y_c" if p != "none" else "none: y delayed")
         if sl.start == 0:
             ax.axvspan(t[0], t[min(w0, run.n - 1)], color="0.9", zorder=-1)
@@ -132,8 +133,8 @@ def _time_figures(run, n, preds, options):
     out.append(("Predictions and spikes (Sec. 4.1, Figs. 4.1-4.2)", _png(fig)))
     # frequency-domain gain and phase error
     fig, axes = plt.subplots(3, 1, figsize=(11, 8), sharex=True)
-    for p, yp in series.items():
-        fe = M.frequency_error(compensate(yp, n)[w0:], run.y[w0:], run.frame_s)
+    for p, yc in comp.items():
+        fe = M.frequency_error(yc[w0:], run.y[w0:], run.frame_s)
         sel = (fe.f_hz > 0) & (fe.f_hz <= 10)
         # gain and phase only where the coherence says they mean something
         good = np.where(fe.coherence >= COHERENCE_MIN, 1.0, np.nan)

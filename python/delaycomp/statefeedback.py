@@ -49,6 +49,14 @@ def _mats(A, B, C=None):
     return A, B, C
 
 
+def _poles(poles, n):
+    """``poles`` as a complex array of the n poles of an order-n design."""
+    p = np.atleast_1d(np.asarray(poles, dtype=complex))
+    if p.size != n:
+        raise DesignError(f"poles must have {n} elements (the order of A), got {p.size}")
+    return p
+
+
 def acker(A, B, poles):
     """State feedback K with eig(A - B K) = poles, by Ackermann's formula (repeated poles allowed).
 
@@ -72,9 +80,7 @@ def acker(A, B, poles):
     """
     A, B = _mats(A, B)
     n = A.shape[0]
-    p = np.atleast_1d(np.asarray(poles, dtype=complex))
-    if p.size != n:
-        raise DesignError(f"poles must have {n} elements (the order of A), got {p.size}")
+    p = _poles(poles, n)
     coeffs = np.poly(p)
     if np.max(np.abs(coeffs.imag)) > 1e-9 * max(1.0, np.max(np.abs(coeffs))):
         raise DesignError("poles must be closed under complex conjugation")
@@ -127,9 +133,7 @@ def place_poles(A, B, poles):
     """
     A, B = _mats(A, B)
     n = A.shape[0]
-    p = np.atleast_1d(np.asarray(poles, dtype=complex))
-    if p.size != n:
-        raise DesignError(f"poles must have {n} elements (the order of A), got {p.size}")
+    p = _poles(poles, n)
     eigA = np.linalg.eigvals(A)
     rows, rhs = [], []
     eye = np.eye(n)
@@ -214,7 +218,7 @@ def sobiski_poles(undelayed_closed_loop_poles, delay_s, pade_order=2):
     For Eq. (2.4) the Pade poles are (-3 +- j sqrt(3))/t_d; their real part
     -3/t_d appears twice (the repeated poles that defeat ``place``).
     """
-    num, den = control.pade(positive("delay_s", delay_s), int(pade_order))
+    _, den = control.pade(positive("delay_s", delay_s), int(pade_order))
     pp = np.roots(den)
     return np.concatenate([np.asarray(undelayed_closed_loop_poles, dtype=complex), pp.real.astype(complex)])
 
@@ -475,7 +479,7 @@ def prediction_before_delay(sys, delay_s, K=None, pade_order=2):
         raise DesignError("1 + K Psi B = 0: no closed loop")
     G = 1.0 / g
     KPhi = Kp @ phi
-    na, nt = Aa.shape[0], At.shape[0]
+    nt = At.shape[0]
     # u = G (v - D_t KPhi x_a - C_t x_t)
     Ux = -G * dt * KPhi
     Ut = -G * Ct

@@ -613,13 +613,20 @@ def reference_model_predictor(model, delay_s, frame_s=0.016, x4="exact", approx=
 # ---------------------------------------------------------------- numpy reference of the runtime
 
 
-def _regressor_integral(frame_s, w_u, w_y, init, y, u):
+def _regressors(design, y, dy, ddy, u):
+    """The runtime's regressors ``(y, dy, ddy, u, I)`` as float arrays; ``I`` is the
+    trapezoidal integral of ``v = w_u u + w_y y`` from ``integral_init`` (the design's keys)."""
+    T = float(design["frame_s"])
+    w_u = float(design.get("integral_u_weight", 1.0))
+    w_y = float(design.get("integral_y_weight", 0.0))
+    init = float(design.get("integral_init", 0.0))
+    y, dy, ddy, u = (np.asarray(s, float) for s in (y, dy, ddy, u))
     v = w_u * u + w_y * y
     I = np.empty_like(v)
     I[0] = init
     if v.size > 1:
-        I[1:] = init + np.cumsum(frame_s / 2 * (v[1:] + v[:-1]))
-    return I
+        I[1:] = init + np.cumsum(T / 2 * (v[1:] + v[:-1]))
+    return y, dy, ddy, u, I
 
 
 def run_coefficients(design, y, dy, ddy, u):
@@ -627,12 +634,7 @@ def run_coefficients(design, y, dy, ddy, u):
     ``r = [y, dy, ddy, u, I]``, ``I(0) = integral_init``,
     ``I(k) = I(k-1) + T/2 (v(k) + v(k-1))``, ``v = w_u u + w_y y``. Causal."""
     c = np.asarray(design.get("weights", design["c"]), float)
-    T = float(design["frame_s"])
-    w_u = float(design.get("integral_u_weight", 1.0))
-    w_y = float(design.get("integral_y_weight", 0.0))
-    init = float(design.get("integral_init", 0.0))
-    y, dy, ddy, u = (np.asarray(s, float) for s in (y, dy, ddy, u))
-    I = _regressor_integral(T, w_u, w_y, init, y, u)
+    y, dy, ddy, u, I = _regressors(design, y, dy, ddy, u)
     return c[0] * y + c[1] * dy + c[2] * ddy + c[3] * u + c[4] * I
 
 
@@ -643,14 +645,8 @@ def run_full(design, y, dy, ddy, u):
     psi_b = np.asarray(design["psi_b"], float)
     c_out = np.asarray(design["c_out"], float)
     M = np.asarray(design["state_map"], float)
-    T = float(design["frame_s"])
-    w_u = float(design.get("integral_u_weight", 1.0))
-    w_y = float(design.get("integral_y_weight", 0.0))
-    init = float(design.get("integral_init", 0.0))
-    y, dy, ddy, u = (np.asarray(s, float) for s in (y, dy, ddy, u))
-    I = _regressor_integral(T, w_u, w_y, init, y, u)
-    R = np.stack([y, dy, ddy, u, I], axis=1)
-    X = R @ M.T
+    y, dy, ddy, u, I = _regressors(design, y, dy, ddy, u)
+    X = np.stack([y, dy, ddy, u, I], axis=1) @ M.T
     Xp = X @ phi.T + np.outer(u, psi_b)
     return Xp @ c_out
 
@@ -682,14 +678,14 @@ class DiscreteReferencePredictor:
         num_z = np.trim_zeros(np.asarray(num_z, float), "f")
         self.num_z, self.den_z = num_z / den_z[0], den_z / den_z[0]
         n = den_z.size - 1
+        if self.num_z.size > n:
+            raise DesignError("discrete model must be strictly proper")
         self.n = n
         G = np.zeros((n, n))
         G[:, 0] = -self.den_z[1:]
         G[:-1, 1:] = np.eye(n - 1)
         H = np.zeros(n)
         H[n - self.num_z.size:] = self.num_z
-        if self.num_z.size > n:
-            raise DesignError("discrete model must be strictly proper")
         self.G, self.H = G, H
         self.frames = int(frames)
         self.phi_d, psi = stm.discrete_transition(G, H, self.frames)
@@ -817,7 +813,7 @@ class DiscreteTimeVariantPredictor:
 
 def _simulate_plant(num, den, u, frame_s):
     """y, y', y'' of a strictly proper plant driven by u (zero-order hold), exact at samples."""
-    A, B, C = observable_form(num, den)
+    A, B, _ = observable_form(num, den)
     n = A.shape[0]
     G, H = stm.discretize(A, B, frame_s)
     x = np.zeros(n)

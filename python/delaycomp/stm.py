@@ -612,7 +612,8 @@ def transition_cayley_hamilton(A, t, B=None, *, rtol=1e-10, on_inaccurate="warn"
     n = a.shape[0]
     # Scale time into the eigenvalues: work with A t, whose Phi is e^(A t) at time 1.
     at = a * t
-    lam = np.linalg.eigvals(at)
+    # the eigenvectors X serve the error estimate below
+    lam, X = np.linalg.eig(at)
     cl = _clusters(lam, cluster_tol)
     rows, labels = _confluent_rows(cl, n)
     rhs_phi = np.array([_exp_deriv(l, 1.0, j) for l, j in labels])
@@ -635,7 +636,6 @@ def transition_cayley_hamilton(A, t, B=None, *, rtol=1e-10, on_inaccurate="warn"
     # times cond(X) of the eigenvectors, plus the round-off of summing alpha_i (At)^i,
     # which is large when the alphas are (stiff or nearly repeated spectrum).
     rho = float(np.max(np.abs(lam)))
-    w, X = np.linalg.eig(at)
     if any(m > 1 for _l, m, _s in cl):
         # merged (repeated) eigenvalues: the confluent conditions make p(A) exact on the
         # Jordan blocks, where cond(X) is meaningless (infinite); the merge term covers it

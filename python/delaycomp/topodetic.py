@@ -250,8 +250,14 @@ def neu_velocities_step(phi, theta, psi, u, v, w):
     return vn, ve, vu
 
 
-def _t_matrix_times(sf, cf, st, ct, ss, cs, u, v, w, phid, thetad, psid):
-    """T [phi', theta', psi'] with T of Table 4.2 (column 3 = alpha_13, alpha_23, alpha_33)."""
+def _t_matrix_times(lib, phi, theta, psi, u, v, w, phid, thetad, psid):
+    """T [phi', theta', psi'] with T of Table 4.2 (column 3 = alpha_13, alpha_23, alpha_33).
+
+    ``lib`` is :mod:`numpy` (arrays) or :mod:`math` (floats, the per-sample form).
+    """
+    sf, cf = lib.sin(phi), lib.cos(phi)
+    st, ct = lib.sin(theta), lib.cos(theta)
+    ss, cs = lib.sin(psi), lib.cos(psi)
     a11 = v * (cf * st * cs + sf * ss) + w * (cf * ss - sf * st * cs)
     a12 = -u * st * cs + v * sf * ct * cs + w * cf * ct * cs
     a13 = -u * ct * ss - v * (sf * st * ss + cf * cs) + w * (sf * cs - cf * st * ss)
@@ -293,21 +299,15 @@ def neu_accelerations(phi, theta, psi, u, v, w, udot, vdot, wdot, phidot, thetad
     args = [np.asarray(x, dtype=float) for x in (phi, theta, psi, u, v, w, udot, vdot, wdot,
                                                   phidot, thetadot, psidot)]
     phi, theta, psi, u, v, w, udot, vdot, wdot, phid, thetad, psid = args
-    sf, cf = np.sin(phi), np.cos(phi)
-    st, ct = np.sin(theta), np.cos(theta)
-    ss, cs = np.sin(psi), np.cos(psi)
     an0, ae0, au0 = neu_velocities(phi, theta, psi, udot, vdot, wdot)
-    t1, t2, t3 = _t_matrix_times(sf, cf, st, ct, ss, cs, u, v, w, phid, thetad, psid)
+    t1, t2, t3 = _t_matrix_times(np, phi, theta, psi, u, v, w, phid, thetad, psid)
     return an0 + t1, ae0 + t2, au0 + t3
 
 
 def neu_accelerations_step(phi, theta, psi, u, v, w, udot, vdot, wdot, phidot, thetadot, psidot):
     """Per-sample :func:`neu_accelerations`, Eq. (F.12)."""
-    sf, cf = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    ss, cs = math.sin(psi), math.cos(psi)
     an0, ae0, au0 = neu_velocities_step(phi, theta, psi, udot, vdot, wdot)
-    t1, t2, t3 = _t_matrix_times(sf, cf, st, ct, ss, cs, u, v, w, phidot, thetadot, psidot)
+    t1, t2, t3 = _t_matrix_times(math, phi, theta, psi, u, v, w, phidot, thetadot, psidot)
     return an0 + t1, ae0 + t2, au0 + t3
 
 

@@ -110,33 +110,30 @@ def _stderr_console():
     return Console(file=sys.stderr)
 
 
+def _theta_table(title, rows):
+    """A rich table of (algorithm, theta) rows: one column per tap b_i, then the sum."""
+    from rich.table import Table
+
+    table = Table(title=title)
+    table.add_column("Algorithm")
+    for i in range(max(len(theta) for _, theta in rows)):
+        table.add_column(f"b_{i}", justify="right")
+    table.add_column("Sum", justify="right")
+    for name, theta in rows:
+        table.add_row(name, *[f"{x:.4f}" for x in theta], f"{np.sum(theta):.4f}")
+    return table
+
+
 def _print_table(records, args):
     from rich.console import Console
-    from rich.table import Table
 
     console = Console()
     files = list(dict.fromkeys(r["file"] for r in records))
     for f in files:
-        rows = [r for r in records if r["file"] == f]
-        m = max(len(r["theta"]) for r in rows)
-        table = Table(title=f"{os.path.basename(f)}  (n = {args.delay_frames} frames)")
-        table.add_column("Algorithm")
-        for i in range(m):
-            table.add_column(f"b_{i}", justify="right")
-        table.add_column("Sum", justify="right")
-        for r in rows:
-            table.add_row(r["algorithm"], *[f"{x:.4f}" for x in r["theta"]], f"{r['sum']:.4f}")
-        console.print(table)
+        rows = [(r["algorithm"], r["theta"]) for r in records if r["file"] == f]
+        console.print(_theta_table(f"{os.path.basename(f)}  (n = {args.delay_frames} frames)", rows))
     if len(files) > 1:
         # Table 4.1 itself averages the converged coefficients over the runs.
         algs = list(dict.fromkeys(r["algorithm"] for r in records))
-        m = max(len(r["theta"]) for r in records)
-        table = Table(title=f"mean over {len(files)} runs  (n = {args.delay_frames} frames)")
-        table.add_column("Algorithm")
-        for i in range(m):
-            table.add_column(f"b_{i}", justify="right")
-        table.add_column("Sum", justify="right")
-        for a in algs:
-            th = np.mean([r["theta"] for r in records if r["algorithm"] == a], axis=0)
-            table.add_row(a, *[f"{x:.4f}" for x in th], f"{th.sum():.4f}")
-        console.print(table)
+        rows = [(a, np.mean([r["theta"] for r in records if r["algorithm"] == a], axis=0)) for a in algs]
+        console.print(_theta_table(f"mean over {len(files)} runs  (n = {args.delay_frames} frames)", rows))

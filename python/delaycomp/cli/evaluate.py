@@ -6,6 +6,8 @@ import warnings
 
 from ._common import UsageError, float_list, int_list, print_json
 
+__all__ = ["register"]
+
 DEFAULT_DELAYS = "48,96,192,288"
 
 
@@ -105,13 +107,9 @@ def _run(args):
     if args.delays is not None and any(d <= 0 for d in args.delays):
         raise UsageError(f"--delays must be > 0 ms, got {args.delays}")
     mapping = _mapping(args.map)
-    runs = []
-    caught = []
-    with warnings.catch_warnings(record=True) as w:
+    with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        for f in args.files:
-            runs.append(read_run(f, format=args.format, mapping=mapping, axis=args.axis))
-        caught = list(w)
+        runs = [read_run(f, format=args.format, mapping=mapping, axis=args.axis) for f in args.files]
     for m in caught:
         print(f"delaycomp evaluate: warning: {m.message}", file=sys.stderr)
     delays_ms = tuple(args.delays) if args.delays else DEFAULT_DELAYS_MS
@@ -119,12 +117,11 @@ def _run(args):
     if args.reference_model:
         options["reference_model"] = args.reference_model
     if args.delay_frames is None:
-        for r in runs[:1]:
-            shown = ", ".join(
-                f"{d:g} ms -> {delay_frames_from_ms(d, r.frame_s)} frames = {delay_frames_from_ms(d, r.frame_s) * r.frame_s * 1e3:.4g} ms"
-                for d in delays_ms
-            )
-            print(f"delaycomp evaluate: delays at {1 / r.frame_s:.4g} Hz: {shown}", file=sys.stderr)
+        # the rounding to whole frames, shown for the first run's frame
+        T = runs[0].frame_s
+        frames = [delay_frames_from_ms(d, T) for d in delays_ms]
+        shown = ", ".join(f"{d:g} ms -> {n} frames = {n * T * 1e3:.4g} ms" for d, n in zip(delays_ms, frames))
+        print(f"delaycomp evaluate: delays at {1 / T:.4g} Hz: {shown}", file=sys.stderr)
     ev = evaluate(
         runs,
         predictors=preds,
