@@ -1,32 +1,55 @@
 """Benchmark: JSBSim's own stepping speed against the whole piloted loop, in the same run.
 
-Measures, per 60 Hz frame (JSBSim at 120 Hz, 2 steps per frame), on the trimmed 737:
+Measures, per 60 Hz frame (JSBSim at 120 Hz, 2 steps per frame), on the trimmed 737 (the
+same aircraft object construction, trim, seed, substeps and number of frames everywhere):
 
-* ``jsbsim bare``: ``fdm.run()`` twice per frame and nothing else (the floor);
-* ``loop, <compensator>``: :func:`delaycomp.sim.loop.fly` on roll tracking: observe
-  (8 property reads, Euler rates), visual path (compensator + delay line), crossover
-  pilot with remnant, pitch regulator, 2 property writes, the same 2 ``fdm.run()``,
-  logging; y'' from Appendix F after the run (vectorized, included).
+* ``jsbsim bare``: ``fdm.run()`` twice per frame and nothing else, from the trim (the
+  floor, and the base of the overhead column);
+* ``jsbsim replay``: the two ``fdm.run()`` plus the two control writes per frame, replaying
+  the controls the ``none`` loop applied (JSBSim flying the loop's own trajectory; shows
+  that the manoeuvre itself costs JSBSim nothing extra);
+* ``loop, <compensator>``: :func:`delaycomp.sim.experiment.simulate` on roll tracking with
+  12 frames of visual delay, timed from the end of ``start()`` (load + trim excluded) to
+  the end of the result: per frame observe (8 property reads, Eq. (F.1)), visual path
+  (compensator + delay line), crossover pilot with remnant, pitch regulator, 2 property
+  writes, the same 2 ``fdm.run()``, logging; after the run y'' from Appendix F
+  (vectorized) and the result's assembly.
 
-Aircraft loading and trim are excluded from both (timed separately). Times are the
-process's CPU time (``time.process_time``: the machine is shared, and wall time counts other
-processes' slices); each configuration is run ``--repeat`` times interleaved with the others
-and the fastest repeat is reported. Goal: the loop adds no more than 25 % over bare JSBSim stepping.
+Times are the process's CPU time (``time.process_time``, all threads: the machine is
+shared, and wall time counts other processes' slices; a helper thread's CPU, such as an
+OpenBLAS worker spinning after a scipy call, is counted against the configuration whose
+run it overlaps, and the CPU of threads other than the main one is printed). The
+configurations are run interleaved, ``--repeat`` rounds after one warm-up round that is
+not counted; the table gives the median (and the fastest) round, and the overhead as the
+median over rounds of the ratio to the same round's bare run. Goal: the loop adds no more
+than 25 % over bare JSBSim stepping.
 
 Usage: ``.venv/bin/python bench/simulate.py [--quick] [--repeat N]``
 """
 
 import argparse
+import statistics
 import sys
 import time
 
+SEED = 1
+DELAY_FRAMES = 12
+COMPENSATORS = ["none", "mcfarland", "mcfarland-sr", "sa", "state-space"]
 
 
-def bare(frames, substeps=2, frame_s=1 / 60):
-    from delaycomp.sim.aircraft import JSBSimAircraft
+def _aircraft(prep):
+    """The aircraft exactly as :func:`simulate` builds it for roll tracking (no offset:
+    no cross-track integration)."""
+    ac = prep.setup.aircraft_model(seed=SEED)
+    ac.track_lateral = False
+    return ac.start()
 
-    ac = JSBSimAircraft("737", frame_s=frame_s, substeps=substeps).start()
+
+def bare(prep, frames):
+    """CPU seconds of ``frames`` frames of bare stepping (after load + trim)."""
+    ac = _aircraft(prep)
     run = ac.fdm.run
+    substeps = ac.substeps
     t0 = time.process_time()
     for _ in range(frames):
         for _ in range(substeps):
@@ -34,33 +57,58 @@ def bare(frames, substeps=2, frame_s=1 / 60):
     return time.process_time() - t0
 
 
+def replay(prep, controls):
+    """CPU seconds of stepping with the recorded ``(aileron, elevator)`` writes per frame."""
+    ac = _aircraft(prep)
+    run = ac.fdm.run
+    substeps = ac.substeps
+    set_ail, set_elev = ac._set_ail, ac._set_elev
+    t0 = time.process_time()
+    for a, e in controls:
+        set_ail(a)
+        set_elev(e)
+        for _ in range(substeps):
+            run()
+    return time.process_time() - t0
+
+
+class _StartTimer:
+    """Patches :meth:`JSBSimAircraft.start` to note the CPU time when it returns."""
+
+    def __enter__(self):
+        import delaycomp.sim.aircraft as A
+
+        self.cls, self.start, self.t0 = A.JSBSimAircraft, A.JSBSimAircraft.start, None
+        start = self.start
+
+        def timed_start(ac):
+            r = start(ac)
+            self.t0 = time.process_time()
+            self.t0_thread = time.thread_time()
+            return r
+
+        self.cls.start = timed_start
+        return self
+
+    def __exit__(self, *exc):
+        self.cls.start = self.start
+
+
 def loop(prep, task, comp, frames):
+    """CPU seconds of one :func:`simulate` from the end of the trim to the result, and
+    the CPU seconds spent in that interval by threads other than the main one."""
     from delaycomp.sim.experiment import simulate
 
-    # Time fly() from after start() (load + trim) to the end of history().
-    timing = {}
-    import delaycomp.sim.aircraft as A
-
-    start = A.JSBSimAircraft.start
-
-    def timed_start(self):
-        r = start(self)
-        timing["t0"] = time.process_time()
-        return r
-
-    A.JSBSimAircraft.start = timed_start
-    try:
-        r = simulate(prep, task, seed=1, delay_frames=12, compensator=comp)
-    finally:
-        A.JSBSimAircraft.start = start
-    el = time.process_time() - timing["t0"]
+    with _StartTimer() as tm:
+        r = simulate(prep, task, seed=SEED, delay_frames=DELAY_FRAMES, compensator=comp)
+        t1, t1_thread = time.process_time(), time.thread_time()
     assert r.t.size == frames
-    return el
+    el = t1 - tm.t0
+    return el, el - (t1_thread - tm.t0_thread), r
 
 
 def components(prep, n=20000):
     """Per-call CPU time (us) of the loop's parts, each in isolation."""
-    from delaycomp.sim.aircraft import JSBSimAircraft
     from delaycomp.sim.experiment import make_compensator
     from delaycomp.sim.loop import VisualPath
 
@@ -70,13 +118,22 @@ def components(prep, n=20000):
             f(*a)
         return (time.process_time() - t0) / n * 1e6
 
-    ac = JSBSimAircraft("737", track_lateral=False).start()
+    ac = _aircraft(prep)
     out = {"fdm.run() (x2 per frame)": t(ac.fdm.run)}
-    out["observe (8 reads, Eq. F.1)"] = t(ac.observe)
+    # The loop's own per-frame closures (JSBSimAircraft.frame_functions).
+    out["observe, 8 reads + y' (F.1)"] = t(ac.frame_functions("roll")[0])
+    ac = _aircraft(prep)
+    out["observe, 8 reads + y', y''"] = t(ac.frame_functions("roll", accel=True)[0])
+    ac = _aircraft(prep)
+    out["observe, 8 reads only"] = t(ac.frame_functions("roll", rate=False)[0])
+    ac = _aircraft(prep)
+    set_ail, set_elev = ac._set_ail, ac._set_elev
+    out["2 control writes"] = t(lambda: (set_ail(0.01), set_elev(-0.05)))
     out["pilot step with remnant"] = t(prep.pilot("roll", rng=1).step, 0.01)
     out["regulator step"] = t(prep.pilot("pitch-regulator", remnant=False).step, 0.01)
-    for c in ("none", "mcfarland", "sa", "state-space"):
-        v = VisualPath(12, make_compensator(c, 1 / 60, 12, reference_model=prep.reference_model("roll")),
+    for c in COMPENSATORS:
+        v = VisualPath(DELAY_FRAMES, make_compensator(c, 1 / 60, DELAY_FRAMES,
+                                                      reference_model=prep.reference_model("roll")),
                        frame_s=1 / 60)
         out[f"visual path, {c}"] = t(v.step, 0.1, 0.2, 0.3, 0.0)
     return out
@@ -84,50 +141,66 @@ def components(prep, n=20000):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="10 s runs, 3 repeats")
-    ap.add_argument("--repeat", type=int, default=None)
+    ap.add_argument("--quick", action="store_true", help="10 s runs, 3 rounds")
+    ap.add_argument("--repeat", type=int, default=None, help="timed rounds (default 7, --quick 3)")
     args = ap.parse_args(argv)
+    import numpy as np
+
     from delaycomp.sim.experiment import SimSetup, prepare
     from delaycomp.sim.tasks import make_task
 
     dur = 10.0 if args.quick else 45.0
-    reps = args.repeat or (3 if args.quick else 5)
+    reps = args.repeat or (3 if args.quick else 7)
     prep = prepare(SimSetup())
     task = make_task("roll-tracking", duration_s=dur)
-    frames = int(round(dur * 60))
+    frames = int(round(dur / prep.setup.frame_s))
     t0 = time.process_time()
-    from delaycomp.sim.aircraft import JSBSimAircraft
-
-    JSBSimAircraft("737").start()
+    ac = _aircraft(prep)
     t_load = time.process_time() - t0
-    comps = ["none", "mcfarland", "mcfarland-sr", "sa", "state-space"]
-    times = {"jsbsim bare": []}
-    times.update({f"loop, {c}": [] for c in comps})
-    for _ in range(reps):
-        times["jsbsim bare"].append(bare(frames))
-        for c in comps:
-            times[f"loop, {c}"].append(loop(prep, task, c, frames))
-    base = min(times["jsbsim bare"])
-    print(f"737 roll tracking, {frames} frames of 1/60 s (JSBSim 120 Hz, 2 steps/frame), fastest of {reps}; "
+    # The controls the `none` loop applies (absolute surface commands), for the replay.
+    r = loop(prep, task, "none", frames)[2]
+    ail = np.clip(ac.trim["aileron"] + r.u_applied, -1.0, 1.0)
+    elev = np.clip(ac.trim["elevator"] - r.other["u"], -1.0, 1.0)
+    controls = list(zip(ail.tolist(), elev.tolist()))
+    names = ["jsbsim bare", "jsbsim replay"] + [f"loop, {c}" for c in COMPENSATORS]
+    times = {k: [] for k in names}
+    helper = {k: 0.0 for k in names}
+    for i in range(reps + 1):
+        res = {"jsbsim bare": (bare(prep, frames), 0.0), "jsbsim replay": (replay(prep, controls), 0.0)}
+        for c in COMPENSATORS:
+            res[f"loop, {c}"] = loop(prep, task, c, frames)[:2]
+        if i == 0:
+            continue  # warm-up round (first builds, caches), not counted
+        for k, (el, other) in res.items():
+            times[k].append(el)
+            helper[k] += other
+    base = statistics.median(times["jsbsim bare"])
+    # Overhead: the median over rounds of each round's ratio to that round's bare run (the
+    # runs of a round are close in time, so a change of load cancels in the ratio).
+    over = {k: statistics.median(x / b for x, b in zip(v, times["jsbsim bare"])) - 1 for k, v in times.items()}
+    print(f"737 roll tracking, {frames} frames of 1/60 s (JSBSim 120 Hz, 2 steps/frame), visual delay "
+          f"{DELAY_FRAMES} frames; process CPU time, median (and fastest) of {reps} interleaved rounds; "
           f"load + trim {t_load * 1e3:.1f} ms (excluded)")
-    print(f"{'configuration':<26} {'us/frame':>9} {'x realtime':>10} {'overhead':>9}")
-    for k, v in times.items():
-        b = min(v)
-        us = b / frames * 1e6
-        over = "" if k == "jsbsim bare" else f"{(b / base - 1) * 100:+.0f} %"
-        print(f"{k:<26} {us:9.2f} {(frames / 60) / b:10.0f} {over:>9}")
+    print(f"{'configuration':<20} {'us/frame':>9} {'fastest':>8} {'x realtime':>10} {'overhead':>9} "
+          f"{'other threads':>14}")
+    for k in names:
+        med, fast = statistics.median(times[k]), min(times[k])
+        ov = "" if k == "jsbsim bare" else f"{over[k] * 100:+.0f} %"
+        oth = f"{max(helper[k], 0.0) / reps * 1e3:.1f} ms" if k.startswith("loop") else ""
+        print(f"{k:<20} {med / frames * 1e6:9.2f} {fast / frames * 1e6:8.2f} {(frames * prep.setup.frame_s) / med:10.0f} "
+              f"{ov:>9} {oth:>14}")
     print()
     print("parts of a frame, each timed alone (us per call):")
     parts = components(prep, 5000 if args.quick else 20000)
     for k, v in parts.items():
         print(f"  {k:<28} {v:7.2f}")
-    own = sum(v for k, v in parts.items() if not k.startswith(("fdm", "visual")))
-    own += max(v for k, v in parts.items() if k.startswith("visual"))
-    print(f"  python per frame (observe + pilots + slowest visual path): {own:.2f} us = "
+    own = parts["observe, 8 reads + y', y''"] + parts["2 control writes"] + parts["pilot step with remnant"]
+    own += parts["regulator step"] + max(v for k, v in parts.items() if k.startswith("visual"))
+    print(f"  python per frame (slowest observe and visual path, pilots, writes): {own:.2f} us = "
           f"{100 * own / (2 * parts['fdm.run() (x2 per frame)']):.0f} % of 2 fdm.run()")
-    worst = max(min(v) for k, v in times.items() if k != "jsbsim bare")
-    ok = worst / base - 1 <= 0.25
-    print(f"goal (loop <= bare + 25 %): {'met' if ok else 'NOT met'} (worst {100 * (worst / base - 1):+.0f} %)")
+    worst = max(v for k, v in over.items() if k.startswith("loop"))
+    print(f"goal (loop <= bare + 25 %, median of the per-round ratios): {'met' if worst <= 0.25 else 'NOT met'} "
+          f"(worst {100 * worst:+.0f} %)")
     return 0
 
 

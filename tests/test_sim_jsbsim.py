@@ -103,3 +103,38 @@ def test_linear_model_agrees_with_open_loop_identification():
     assert np.all(np.abs(np.degrees(np.angle(ratio))) < 20.0), np.degrees(np.angle(ratio))
     assert np.median(np.abs(np.abs(ratio) - 1)) < 0.08
     assert len(num) == 3 and len(den) == 5  # Eq. (4.31) form: relative degree 2
+
+
+@pytest.mark.parametrize("axis", ["roll", "pitch"])
+def test_frame_functions_match_observe_act_and_ddy_now_to_the_bit(axis):
+    # The loop's specialized per-frame closures against the general methods, on two
+    # aircraft flown with the same (saturating at times) commands; y'' also against the
+    # reference Eq. (F.4) step in delaycomp.topodetic.
+    from delaycomp.topodetic import euler_accelerations_step
+
+    ref = JSBSimAircraft("737", track_lateral=False).start()
+    fast = {f: JSBSimAircraft("737", track_lateral=False).start() for f in ("rate", "accel", "none")}
+    ff = {"rate": fast["rate"].frame_functions(axis),
+          "accel": fast["accel"].frame_functions(axis, accel=True),
+          "none": fast["none"].frame_functions(axis, rate=False)}
+    rng = np.random.default_rng(5)
+    i, j = (0, 2) if axis == "roll" else (2, 0)
+    saturated = 0
+    for k in range(240):
+        u, u_other = rng.normal(0, 0.4), rng.normal(0, 0.05)
+        o = ref.observe()
+        ddy = ref.ddy_now(axis)
+        assert ddy == euler_accelerations_step(*ref._log[-8:])[0 if axis == "roll" else 1]
+        assert ff["rate"][0]() == (o[i], o[i + 1], o[j])
+        assert ff["accel"][0]() == (o[i], o[i + 1], o[j], ddy)
+        assert ff["none"][0]() == (o[i], 0.0, o[j])
+        applied = ref.act(u, u_other) if axis == "roll" else ref.act(u_other, u)
+        saturated += abs(applied[0 if axis == "roll" else 1] - u) > 1e-6
+        for f in ff.values():
+            assert f[1](u, u_other) == applied[0 if axis == "roll" else 1]
+    assert saturated > 0  # the clip's branch was exercised
+    for f, ac in fast.items():
+        assert ac._log == ref._log, f
+        for a in ("roll", "pitch"):
+            for x, y in zip(ac.history()[a], ref.history()[a]):
+                assert np.array_equal(x, y)

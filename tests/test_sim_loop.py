@@ -164,3 +164,23 @@ def test_crossover_and_margin_from_data_match_the_analytic_loop():
         pms.append((m.phase_margin_deg, pm))
     # The margin lost to 200 ms: w_c t_d.
     assert pms[0][0] - pms[1][0] == pytest.approx(pms[0][1] - pms[1][1], abs=3.0)
+
+
+@pytest.mark.parametrize("comp", ["none", "mcfarland", "sa", "state-space"])
+def test_visual_path_fast_step_equals_general_step(comp):
+    # The synchronous path's step (core filter called directly, deque delay line) gives the
+    # general step's values to the bit.
+    from delaycomp.sim.experiment import make_compensator
+
+    model = control.tf([0.5, 0.3, 0.6], [1, 1.8, 2.3, 1.7, 0.1])
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(300, 4)).cumsum(axis=0) * 0.01
+    out = []
+    for which in ("_make_step_sync", "_make_step_general"):
+        v = VisualPath(5, make_compensator(comp, T, 5, reference_model=model), frame_s=T)
+        step = getattr(v, which)()
+        assert step is not None
+        out.append([step(*row) for row in x.tolist()])
+    assert out[0] == out[1]
+    # primed: frames 0..5 show the first output (the one of frame 0), frame 6 the second
+    assert out[0][:6] == [out[0][0]] * 6 and out[0][6] != out[0][0]

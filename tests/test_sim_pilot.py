@@ -99,3 +99,26 @@ def test_bad_parameters_raise_design_error():
         crossover_pilot(T, 1.0, remnant_ratio=-1)
     with pytest.raises(DesignError, match="proper"):
         LinearPilot([1, 0, 0], [1, 1], 0.1, T)
+
+
+@pytest.mark.parametrize("frame_s, lag_s", [(T, 0.0), (0.016, 0.0), (T, 0.4), (0.016, 0.4)])
+def test_crossover_pilot_step_matches_python_control_zoh_and_delay(frame_s, lag_s):
+    # First order (no lag) and second order (lag), whole (12 frames at 60 Hz) and
+    # fractional (12.5 frames at 16 ms) delay: the per-frame step against python-control's
+    # ZOH discretization filtered by scipy, delayed by interpolation between frames.
+    from scipy.signal import lfilter
+
+    p = crossover_pilot(frame_s, 1.7, lead_s=0.8, lag_s=lag_s, delay_s=0.2, neuromuscular_s=0.1)
+    e = np.random.default_rng(2).normal(size=400)
+    got = np.array([p.step(x) for x in e])
+    h = control.sample_system(control.tf(p.num.tolist(), p.den.tolist()), frame_s, method="zoh")
+    b, a = np.asarray(h.num[0][0], float), np.asarray(h.den[0][0], float)
+    y = lfilter(np.r_[np.zeros(a.size - b.size), b], a, e)  # a strictly proper H: b0 = 0
+    nd = round(0.2 / frame_s, 9)
+    k = np.arange(e.size)
+    want = np.interp(k - nd, np.r_[-1, k], np.r_[0.0, y], left=0.0)  # zero history before frame 0
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    assert np.all(got[: int(nd)] == 0.0)  # causal: nothing before the pilot's delay
+    # A second pilot of the same parameters (memoized discretization) steps identically.
+    q = crossover_pilot(frame_s, 1.7, lead_s=0.8, lag_s=lag_s, delay_s=0.2, neuromuscular_s=0.1)
+    assert np.array_equal([q.step(x) for x in e], got)

@@ -297,6 +297,8 @@ class JSBSimAircraft:
             "vc_kts": fdm["velocities/vc-kts"],
             "h_ft": fdm["position/h-sl-ft"],
         }
+        # The observed frames, flat (8 floats per frame: a flat list of floats converts
+        # to an array ten times faster than a list of tuples).
         self._log = []
         self._half_dt = 0.5 * self.frame_s / self.substeps
         self._xy = [0.0, 0.0]
@@ -336,7 +338,7 @@ class JSBSimAircraft:
         """Per-frame closures over local names (attribute look-ups per frame cost more than
         the arithmetic); they replace :meth:`observe` and :meth:`act` on the instance."""
         g_phi, g_theta, g_p, g_q, g_r, g_pd, g_qd, g_rd = self._get
-        log = self._log.append
+        log = self._log.extend
         h = self._half_dt
         sin, cos, tan = math.sin, math.cos, math.tan
 
@@ -384,8 +386,142 @@ class JSBSimAircraft:
                 xy[1] += cross_rate() * T
             return a - ta, te - e
 
+        from ..topodetic import euler_accelerations_step
+
+        last = self._log
+
+        def ddy_now(axis):
+            phid, thetad, _ = euler_accelerations_step(*last[-8:])
+            return phid if axis == "roll" else thetad
+
         self.observe = observe
         self.act = act
+        self.ddy_now = ddy_now
+
+    def frame_functions(self, axis, rate=True, accel=False):
+        """Per-frame closures for a loop with ``axis`` as the task axis (after :meth:`start`).
+
+        Returns ``(observe, act)``: ``observe() -> (y, y', y_other)``, the task axis's angle
+        and rate and the other axis's angle (with ``accel``, ``(y, y', y_other, y'')``, y''
+        as :meth:`ddy_now`; with ``rate=False`` y' is not computed and given as 0.0, for a
+        visual path that does not use it), and ``act(u_task, u_other) -> applied``, the
+        task axis's applied command relative to trim. The same expressions as
+        :meth:`observe`, :meth:`ddy_now` and :meth:`act` (bit for bit), without what the
+        loop does not use (this is the loop's per-frame path); every frame is logged.
+        """
+        if axis not in self.axes:
+            raise DesignError(f"axis must be 'roll' or 'pitch', got {axis!r}")
+        g_phi, g_theta, g_p, g_q, g_r, g_pd, g_qd, g_rd = self._get
+        log = self._log.extend
+        h = self._half_dt
+        sin, cos, tan = math.sin, math.cos, math.tan
+        ta = self.trim["aileron"]
+        te = self.trim["elevator"]
+        set_ail, set_elev = self._set_ail, self._set_elev
+        run = self._fdm.run
+        substeps = self.substeps
+        track = bool(getattr(self, "track_lateral", True))
+        xy = self._xy
+        cross_rate = self._cross_rate
+        T = self.frame_s
+        roll = axis == "roll"
+        rate = rate or accel
+        if not rate:
+
+            def observe():
+                phi = g_phi()
+                theta = g_theta()
+                log((phi, theta, g_p(), g_q(), g_r(), g_pd(), g_qd(), g_rd()))
+                return (phi, 0.0, theta) if roll else (theta, 0.0, phi)
+        elif axis == "roll":
+
+            def observe():
+                phi = g_phi()
+                theta = g_theta()
+                p = g_p()
+                q = g_q()
+                r = g_r()
+                pd = g_pd()
+                qd = g_qd()
+                rd = g_rd()
+                log((phi, theta, p, q, r, pd, qd, rd))
+                sp = sin(phi)
+                cp = cos(phi)
+                tt = tan(theta)
+                a = q * sp + r * cp
+                ad = qd * sp + rd * cp
+                dphi = p + a * tt - h * (pd + ad * tt)
+                if accel:
+                    # y'' of Eq. (F.4) with its Q term, the operations of
+                    # topodetic.euler_accelerations_step (tan as sin/cos there).
+                    ct = cos(theta)
+                    t2 = sin(theta) / ct
+                    b = q * cp - r * sp
+                    return phi, dphi, theta, pd + ad * t2 + (t2 * b * (p + a * t2) + a / (ct * ct) * b)
+                return phi, dphi, theta
+        else:
+
+            def observe():
+                phi = g_phi()
+                theta = g_theta()
+                p = g_p()
+                q = g_q()
+                r = g_r()
+                pd = g_pd()
+                qd = g_qd()
+                rd = g_rd()
+                log((phi, theta, p, q, r, pd, qd, rd))
+                sp = sin(phi)
+                cp = cos(phi)
+                dth = q * cp - r * sp - h * (qd * cp - rd * sp)
+                if accel:
+                    # As for roll: Eq. (F.4), the operations of euler_accelerations_step.
+                    a = q * sp + r * cp
+                    return theta, dth, phi, qd * cp - rd * sp - a * (p + a * (sin(theta) / cos(theta)))
+                return theta, dth, phi
+
+        if substeps == 2 and not track and roll:
+
+            def act(u, u_other):
+                a = ta + u
+                e = te - u_other
+                a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+                set_ail(a)
+                set_elev(-1.0 if e < -1.0 else (1.0 if e > 1.0 else e))
+                run()
+                run()
+                return a - ta
+        elif substeps == 2 and not track:
+
+            def act(u, u_other):
+                a = ta + u_other
+                e = te - u
+                e = -1.0 if e < -1.0 else (1.0 if e > 1.0 else e)
+                set_ail(-1.0 if a < -1.0 else (1.0 if a > 1.0 else a))
+                set_elev(e)
+                run()
+                run()
+                return te - e
+        else:
+
+            def act(u, u_other):
+                if roll:
+                    a = ta + u
+                    e = te - u_other
+                else:
+                    a = ta + u_other
+                    e = te - u
+                a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+                e = -1.0 if e < -1.0 else (1.0 if e > 1.0 else e)
+                set_ail(a)
+                set_elev(e)
+                for _ in range(substeps):
+                    run()
+                if track:
+                    xy[1] += cross_rate() * T
+                return a - ta if roll else te - e
+
+        return observe, act
 
     def observe(self):
         """``(phi, phi', theta, theta')`` now (rad, rad/s), Eq. (F.1); logs the frame.
@@ -393,7 +529,7 @@ class JSBSimAircraft:
         The rates are moved back half a JSBSim step (see :meth:`history`).
         """
         phi, theta, p, q, r, pd, qd, rd = [g() for g in self._get]
-        self._log.append((phi, theta, p, q, r, pd, qd, rd))
+        self._log.extend((phi, theta, p, q, r, pd, qd, rd))
         sp = math.sin(phi)
         cp = math.cos(phi)
         tt = math.tan(theta)
@@ -408,7 +544,7 @@ class JSBSimAircraft:
         take y'')."""
         from ..topodetic import euler_accelerations_step
 
-        phid, thetad, _ = euler_accelerations_step(*self._log[-1])
+        phid, thetad, _ = euler_accelerations_step(*self._log[-8:])
         return phid if axis == "roll" else thetad
 
     def lateral(self):
@@ -525,7 +661,7 @@ class JSBSimAircraft:
         """
         from ..topodetic import euler_accelerations, euler_rates
 
-        a = np.array(self._log, dtype=float).reshape(-1, 8)
+        a = np.asarray(self._log, dtype=float).reshape(-1, 8)
         phi, theta, p, q, r, pd, qd, rd = a.T
         dphi, dtheta, _ = euler_rates(phi, theta, p, q, r)
         ddphi, ddtheta, _ = euler_accelerations(phi, theta, p, q, r, pd, qd, rd, include_q_term=True)

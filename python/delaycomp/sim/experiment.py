@@ -3,6 +3,7 @@ and their metrics (tracking RMSE, stick PSD, crossover and phase margin from dat
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import asdict, dataclass, field
@@ -231,9 +232,7 @@ def make_compensator(name, frame_s, delay_frames, reference_model=None, delay_s=
     if name == "state-space":
         if reference_model is None:
             raise DesignError("compensator 'state-space' needs the aircraft's reference model")
-        from ..statespace import reference_model_predictor
-
-        return reference_model_predictor(reference_model, td, frame_s=frame_s).to_filter()
+        return _state_space_predictor(reference_model, td, frame_s).to_filter()
     from .. import filters, predictors
 
     if name == "mcfarland":
@@ -245,6 +244,32 @@ def make_compensator(name, frame_s, delay_frames, reference_model=None, delay_s=
         return filters.Extrapolator(td)
     n = max(1, int(round(td / frame_s)))
     return predictors.make(name, frame_s, n)
+
+
+def _state_space_predictor(reference_model, td, frame_s):
+    """:func:`delaycomp.statespace.reference_model_predictor`, memoized for SISO transfer
+    functions (the design runs expm, which wakes scipy's OpenBLAS worker thread into
+    ~0.1 s of spinning on the shared cores; an experiment builds the same design for every
+    seed). The predictor is immutable; each call of ``to_filter()`` gives a fresh filter."""
+    import control
+
+    if isinstance(reference_model, control.TransferFunction) and reference_model.ninputs == 1 \
+            and reference_model.noutputs == 1 and reference_model.isctime():
+        num = tuple(np.asarray(reference_model.num[0][0], dtype=float).tolist())
+        den = tuple(np.asarray(reference_model.den[0][0], dtype=float).tolist())
+        return _state_space_predictor_tf(num, den, float(td), float(frame_s))
+    from ..statespace import reference_model_predictor
+
+    return reference_model_predictor(reference_model, td, frame_s=frame_s)
+
+
+@functools.lru_cache(maxsize=64)
+def _state_space_predictor_tf(num, den, td, frame_s):
+    import control
+
+    from ..statespace import reference_model_predictor
+
+    return reference_model_predictor(control.tf(list(num), list(den)), td, frame_s=frame_s)
 
 
 def simulate(prepared, task, seed=0, delay_frames=0, compensator="none", async_delays_s=(), meta=None):

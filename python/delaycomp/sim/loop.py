@@ -3,6 +3,7 @@ one frame at a time; and identification of an aircraft axis for pilot tuning."""
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass, field
 
@@ -33,6 +34,8 @@ def compensator_stepper(comp):
             return (lambda y, dy, ddy, u: step([y, dy])), False
         if names == ("y",) or names == ("x",):
             return (lambda y, dy, ddy, u: step([y])), False
+        if names == ("y", "dy", "ddy", "u"):
+            return (lambda y, dy, ddy, u: step([y, dy, ddy, u])), True
         idx = [("y", "dy", "ddy", "u").index(n) for n in names]
         return (lambda y, dy, ddy, u: step([(y, dy, ddy, u)[i] for i in idx])), "ddy" in names
     if hasattr(comp, "step"):
@@ -77,6 +80,9 @@ class VisualPath:
         self.delay_frames = int(delay_frames)
         self.compensator = compensator
         self._comp, self.needs_ddy = compensator_stepper(compensator)
+        #: Whether the compensator reads y' (the loop need not compute it otherwise).
+        self.needs_dy = compensator is not None and (
+            "dy" in tuple(getattr(compensator, "inputs", ("y", "dy"))) or not hasattr(compensator, "inputs"))
         pat = [float(x) for x in async_delays_s]
         if pat:
             if frame_s is None or not frame_s > 0:
@@ -108,6 +114,68 @@ class VisualPath:
         return self.step(y, dy, ddy, u)
 
     def _make_step(self):
+        if not self._frac:
+            fast = self._make_step_sync()
+            if fast is not None:
+                return fast
+        return self._make_step_general()
+
+    def _make_step_sync(self):
+        """The synchronous path's step for no compensator or a core filter on (y, y') or
+        (y, y', y'', u): the core's ``step_scalar`` called directly and the delay line a
+        deque primed with the first output (the general step's values, fewer operations
+        per frame). None for other compensators."""
+        comp = self.compensator
+        if comp is None:
+            mode = 0
+        else:
+            core = getattr(comp, "_core", None)
+            names = tuple(getattr(comp, "inputs", ("y", "dy")))
+            if core is None or not hasattr(core, "step_scalar"):
+                return None
+            if names == ("y", "dy"):
+                mode = 1
+            elif names == ("y", "dy", "ddy", "u"):
+                mode = 2
+            else:
+                return None
+            sc = core.step_scalar
+        nd = self.delay_frames
+        # After appending output k, dl[0] is output k - nd (the first output until then).
+        dl = collections.deque(maxlen=nd + 1)
+        push = dl.append
+
+        def prime(yp):
+            dl.extend([yp] * (nd + 1))
+            return yp
+
+        if mode == 0:
+
+            def step(y, dy=0.0, ddy=0.0, u=0.0):
+                if dl:
+                    push(y)
+                    return dl[0]
+                return prime(y)
+        elif mode == 1:
+
+            def step(y, dy=0.0, ddy=0.0, u=0.0):
+                yp = sc([y, dy])
+                if dl:
+                    push(yp)
+                    return dl[0]
+                return prime(yp)
+        else:
+
+            def step(y, dy=0.0, ddy=0.0, u=0.0):
+                yp = sc([y, dy, ddy, u])
+                if dl:
+                    push(yp)
+                    return dl[0]
+                return prime(yp)
+
+        return step
+
+    def _make_step_general(self):
         comp = self._comp
         nd = self.delay_frames
         L = nd + 2
@@ -271,13 +339,11 @@ def fly(aircraft, task, pilot, regulator=None, visual=None, meta=None):
     pstep = pilot.step
     rstep = regulator.step if regulator is not None else None
     vstep = visual.step
-    observe = aircraft.observe
-    act = aircraft.act
     lateral = aircraft.lateral
     needs_ddy = visual.needs_ddy
-    ddy_now = getattr(aircraft, "ddy_now", None)
-    if needs_ddy and ddy_now is None:
+    if needs_ddy and getattr(aircraft, "ddy_now", None) is None:
         raise DesignError("the compensator needs y'' but the aircraft cannot give it per frame")
+    observe, act = _frame_functions(aircraft, axis, rate=visual.needs_dy, accel=needs_ddy)
     yv_log = [0.0] * n
     u_log = [0.0] * n
     ua_log = [0.0] * n
@@ -285,38 +351,56 @@ def fly(aircraft, task, pilot, regulator=None, visual=None, meta=None):
     cmd_log = cmd if off is None else [0.0] * n
     lat_log = [0.0] * n if off is not None else None
     u_prev = 0.0
-    for k in range(n):
-        phi, dphi, th, dth = observe()
-        if roll:
-            y, dy, yo = phi, dphi, th
-        else:
-            y, dy, yo = th, dth, phi
-        yv = vstep(y, dy, ddy_now(axis) if needs_ddy else 0.0, u_prev)
-        if off is not None:
-            cross, vcross = lateral()
-            lat_buf.append((cross, vcross))
-            lat_log[k] = cross
-            cr, vr = lat_buf[k - nd] if k >= nd else lat_buf[0]
-            target = off.offset_ft if k >= start_k else 0.0
-            c = ky * (target - cr) - kv * vr
-            c = -off.max_bank_rad if c < -off.max_bank_rad else (off.max_bank_rad if c > off.max_bank_rad else c)
-            dc = c - c_prev
-            c = c_prev + (-dmax if dc < -dmax else (dmax if dc > dmax else dc))
-            c_prev = c
-            cmd_log[k] = c
-        else:
-            c = cmd[k]
-        u = pstep(c - yv)
-        ur = rstep(y0_other - yo) if rstep is not None else 0.0
-        if roll:
-            ua = act(u, ur)[0]
-        else:
-            ua = act(ur, u)[1]
-        yv_log[k] = yv
-        u_log[k] = u
-        ua_log[k] = ua
-        ur_log[k] = ur
-        u_prev = ua
+    # The common case (tracking with a regulator) has its own loops, without the
+    # per-frame branches of the general one.
+    if off is None and rstep is not None and needs_ddy:
+        for k in range(n):
+            y, dy, yo, ddy = observe()
+            yv = vstep(y, dy, ddy, u_prev)
+            u = pstep(cmd[k] - yv)
+            ur = rstep(y0_other - yo)
+            u_prev = act(u, ur)
+            yv_log[k] = yv
+            u_log[k] = u
+            ua_log[k] = u_prev
+            ur_log[k] = ur
+    elif off is None and rstep is not None:
+        for k in range(n):
+            y, dy, yo = observe()
+            yv = vstep(y, dy, 0.0, u_prev)
+            u = pstep(cmd[k] - yv)
+            ur = rstep(y0_other - yo)
+            u_prev = act(u, ur)
+            yv_log[k] = yv
+            u_log[k] = u
+            ua_log[k] = u_prev
+            ur_log[k] = ur
+    else:
+        for k in range(n):
+            o = observe()
+            y, dy, yo = o[0], o[1], o[2]
+            yv = vstep(y, dy, o[3] if needs_ddy else 0.0, u_prev)
+            if off is not None:
+                cross, vcross = lateral()
+                lat_buf.append((cross, vcross))
+                lat_log[k] = cross
+                cr, vr = lat_buf[k - nd] if k >= nd else lat_buf[0]
+                target = off.offset_ft if k >= start_k else 0.0
+                c = ky * (target - cr) - kv * vr
+                c = -off.max_bank_rad if c < -off.max_bank_rad else (off.max_bank_rad if c > off.max_bank_rad else c)
+                dc = c - c_prev
+                c = c_prev + (-dmax if dc < -dmax else (dmax if dc > dmax else dc))
+                c_prev = c
+                cmd_log[k] = c
+            else:
+                c = cmd[k]
+            u = pstep(c - yv)
+            ur = rstep(y0_other - yo) if rstep is not None else 0.0
+            u_prev = act(u, ur)
+            yv_log[k] = yv
+            u_log[k] = u
+            ua_log[k] = u_prev
+            ur_log[k] = ur
     hist = aircraft.history()
     ya, dya, ddya = hist[axis]
     other_axis = "pitch" if roll else "roll"
@@ -349,6 +433,28 @@ def fly(aircraft, task, pilot, regulator=None, visual=None, meta=None):
         lead_in_s=task.lead_in_s,
         meta=m,
     )
+
+
+def _frame_functions(aircraft, axis, rate=True, accel=False):
+    """``(observe, act)`` for the loop on ``axis``: ``observe() -> (y, y', y_other)`` (and
+    y'' last with ``accel``; y' may be 0.0 without ``rate``), ``act(u_task, u_other) ->
+    applied task command``; the aircraft's own specialized closures if it has them
+    (:meth:`JSBSimAircraft.frame_functions`), else built on its :meth:`observe`,
+    :meth:`act` and :meth:`ddy_now`."""
+    ff = getattr(aircraft, "frame_functions", None)
+    if ff is not None:
+        return ff(axis, rate=rate, accel=accel)
+    obs, act, ddy_now = aircraft.observe, aircraft.act, getattr(aircraft, "ddy_now", None)
+    roll = axis == "roll"
+
+    def observe():
+        phi, dphi, th, dth = obs()
+        o = (phi, dphi, th) if roll else (th, dth, phi)
+        return o + (ddy_now(axis),) if accel else o
+
+    if roll:
+        return observe, (lambda u, u_other: act(u, u_other)[0])
+    return observe, (lambda u, u_other: act(u_other, u)[1])
 
 
 @dataclass(frozen=True)

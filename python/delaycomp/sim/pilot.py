@@ -3,6 +3,8 @@ pilot, discretized at the frame, with a seedable remnant."""
 
 from __future__ import annotations
 
+import collections
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -16,6 +18,37 @@ from ..errors import DesignError
 __all__ = ["LinearPilot", "report_pilot", "crossover_pilot", "tune_crossover", "CrossoverTuning"]
 
 _DEG = 180.0 / math.pi
+
+#: Remnant samples drawn (and filtered) at a time.
+_REMNANT_CHUNK = 4096
+
+
+# The discretizations are memoized: a pilot is built for every run, and scipy's expm
+# (inside cont2discrete) wakes its OpenBLAS worker thread, which then spins for ~0.1 s of
+# CPU on the shared cores, overlapping the run's first frames (measured: 4 expm per run,
+# 5-10 ms each plus ~70 ms of spinning, more than the loop itself).
+@functools.lru_cache(maxsize=256)
+def _zoh(num, den, frame_s):
+    """ZOH discretization of ``num/den`` (tuples, highest power first): ``(b, a[1:])`` of
+    the monic difference equation, as tuples."""
+    bd, ad, _ = cont2discrete((np.asarray(num, dtype=float), np.asarray(den, dtype=float)), frame_s, method="zoh")
+    bd = np.asarray(bd, dtype=float).ravel()
+    ad = np.asarray(ad, dtype=float).ravel()
+    bd = np.concatenate([np.zeros(len(ad) - len(bd)), bd]) / ad[0]
+    ad = ad / ad[0]
+    return tuple(bd.tolist()), tuple(ad[1:].tolist())
+
+
+@functools.lru_cache(maxsize=64)
+def _remnant_filter(wn, frame_s):
+    """The remnant's shaping filter ``1/(s/w_n + 1)^2`` (ZOH) and its unit-variance gain:
+    ``(b, a, gain)``."""
+    bn, an, _ = cont2discrete(([1.0], [1 / wn**2, 2 / wn, 1.0]), frame_s, method="zoh")
+    nb = np.asarray(bn, dtype=float).ravel()
+    na = np.asarray(an, dtype=float).ravel()
+    # Unit-variance normalization of the filtered noise (from a long impulse response).
+    imp = lfilter(nb, na, np.r_[1.0, np.zeros(int(50 * wn ** -1 / frame_s) + 2000)])
+    return tuple(nb.tolist()), tuple(na.tolist()), 1.0 / math.sqrt(float(np.sum(imp**2)))
 
 
 class LinearPilot:
@@ -67,26 +100,18 @@ class LinearPilot:
         if len(num) > len(den):
             raise DesignError("pilot: H(s) must be proper (deg num <= deg den)")
         self.num, self.den = num, den
-        bd, ad, _ = cont2discrete((num, den), self.frame_s, method="zoh")
-        bd = np.asarray(bd, dtype=float).ravel()
-        ad = np.asarray(ad, dtype=float).ravel()
-        bd = np.concatenate([np.zeros(len(ad) - len(bd)), bd]) / ad[0]
-        ad = ad / ad[0]
-        self._b = bd.tolist()
-        self._a = ad[1:].tolist()
+        b, a = _zoh(tuple(num.tolist()), tuple(den.tolist()), self.frame_s)
+        self._b = list(b)
+        self._a = list(a)
         nd = self.delay_s / self.frame_s
         self._nd = int(math.floor(nd + 1e-9))
         self._frac = nd - self._nd if nd - self._nd > 1e-9 else 0.0
         if rng is None or isinstance(rng, (int, np.integer)):
             rng = np.random.default_rng(rng)
         self._rng = rng
-        wn = self.remnant_bandwidth_rad_s
-        bn, an, _ = cont2discrete(([1.0], [1 / wn**2, 2 / wn, 1.0]), self.frame_s, method="zoh")
-        self._nb = np.asarray(bn, dtype=float).ravel()
-        self._na = np.asarray(an, dtype=float).ravel()
-        # Unit-variance normalization of the filtered noise (from a long impulse response).
-        imp = lfilter(self._nb, self._na, np.r_[1.0, np.zeros(int(50 * wn ** -1 / self.frame_s) + 2000)])
-        self._ngain = 1.0 / math.sqrt(float(np.sum(imp**2)))
+        nb, na, self._ngain = _remnant_filter(self.remnant_bandwidth_rad_s, self.frame_s)
+        self._nb = np.array(nb)
+        self._na = np.array(na)
         self._alpha = 1.0 - math.exp(-self.frame_s / self.remnant_window_s)
         self.reset()
 
@@ -98,7 +123,7 @@ class LinearPilot:
         self.step = self._make_step()
 
     def _refill(self):
-        w = self._rng.standard_normal(4096)
+        w = self._rng.standard_normal(_REMNANT_CHUNK)
         n, self._nzi = lfilter(self._nb, self._na, w, zi=self._nzi)
         return (n * self._ngain).tolist()
 
@@ -145,56 +170,87 @@ class LinearPilot:
         n = len(a)
         es = self.error_scale
         nd, frac = self._nd, self._frac
-        L = nd + 2
-        buf = [0.0] * L
+        # The pilot's delay: a deque of the last nd + 2 outputs of H, primed with zeros;
+        # after appending y(k), dl[-1 - nd] is y(k - nd) and dl[-2 - nd] is y(k - nd - 1).
+        dl = collections.deque([0.0] * (nd + 2), maxlen=nd + 2)
+        push = dl.append
+        i0, i1 = -1 - nd, -2 - nd
         rr, alpha = self.remnant_ratio, self._alpha
         refill = self._refill
         sqrt = math.sqrt
-        z = [0.0] * max(n, 1)
-        st = {"k": 0, "ms": 0.0, "noise": [], "ni": 0}
+        chunk = _REMNANT_CHUNK
         b0 = b[0]
         b1 = b[1] if n >= 1 else 0.0
         b2 = b[2] if n >= 2 else 0.0
         a0 = a[0] if n >= 1 else 0.0
         a1 = a[1] if n >= 2 else 0.0
+        z = [0.0] * max(n, 1)
         z0 = z1 = 0.0
-        k = 0
         ms = 0.0
         noise = []
-        ni = 0
+        ni = chunk
 
-        def step(e):
-            nonlocal z0, z1, k, ms, noise, ni
-            x = e * es
-            if n == 2:
+        # One closure per filter order (1 and 2: the crossover pilot, Eq. (2.10)) keeps
+        # the per-frame path free of branches on the order; the arithmetic is the same.
+        if n == 1:
+
+            def rational(x):
+                nonlocal z0
+                y = b0 * x + z0
+                z0 = b1 * x - a0 * y
+                return y
+        elif n == 2:
+
+            def rational(x):
+                nonlocal z0, z1
                 y = b0 * x + z0
                 z0 = z1 + b1 * x - a0 * y
                 z1 = b2 * x - a1 * y
-            elif n == 1:
-                y = b0 * x + z0
-                z0 = b1 * x - a0 * y
-            elif n == 0:
-                y = b0 * x
-            else:
+                return y
+        else:
+
+            def rational(x):
+                if n == 0:
+                    return b0 * x
                 y = b0 * x + z[0]
                 for i in range(n - 1):
                     z[i] = z[i + 1] + b[i + 1] * x - a[i] * y
                 z[n - 1] = b[n] * x - a[n - 1] * y
-            buf[k % L] = y
-            j = k - nd
-            u = buf[j % L] if j >= 0 else 0.0
-            if frac:
-                u1 = buf[(j - 1) % L] if j >= 1 else 0.0
-                u = (1.0 - frac) * u + frac * u1
-            k += 1
-            if rr:
-                ms += alpha * (u * u - ms)
-                if ni >= len(noise):
-                    noise = refill()
-                    ni = 0
-                u += sqrt(rr * ms) * noise[ni]
-                ni += 1
-            return u
+                return y
+
+        if n == 1 and not frac:
+
+            def step(e):
+                nonlocal z0, ms, noise, ni
+                x = e * es
+                y = b0 * x + z0
+                z0 = b1 * x - a0 * y
+                push(y)
+                u = dl[i0]
+                if rr:
+                    ms += alpha * (u * u - ms)
+                    if ni == chunk:
+                        noise = refill()
+                        ni = 0
+                    u += sqrt(rr * ms) * noise[ni]
+                    ni += 1
+                return u
+        else:
+
+            def step(e):
+                nonlocal ms, noise, ni
+                push(rational(e * es))
+                u = dl[i0]
+                if frac:
+                    u = (1.0 - frac) * u + frac * dl[i1]
+                if rr:
+                    ms += alpha * (u * u - ms)
+                    if ni == chunk:
+                        noise = refill()
+                        ni = 0
+                    u += sqrt(rr * ms) * noise[ni]
+                    ni += 1
+                return u
 
         return step
 
