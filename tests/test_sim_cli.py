@@ -61,3 +61,22 @@ def test_bad_input_exits_2(argv, capsys):
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err and ("error" in err[-1])
+
+
+def test_recordings_folder_can_be_moved(tmp_path):
+    # The reference model is named relative to the recordings, so a moved folder still
+    # evaluates with its own plant.
+    import shutil
+
+    from delaycomp.evaluate import evaluate
+    from delaycomp.readers import read_run
+
+    src, dst = tmp_path / "a", tmp_path / "b"
+    rc = main(["simulate", "--aircraft", "eq-2.11", "--pilot", "report", "--task", "roll-tracking", "--runs", "1",
+               "--seed", "3", "--duration", "20", "--jobs", "1", "-o", str(src)])
+    assert rc == 0
+    shutil.move(str(src), str(dst))
+    files = sorted(dst.glob("*.csv"))
+    runs = [read_run(f, format="delaycomp-csv") for f in files]
+    ev = evaluate(runs, predictors=["state-space"], delays_frames=[6], jobs=1, progress=False)
+    assert len(ev.to_pandas()) == 1

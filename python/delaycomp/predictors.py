@@ -4,6 +4,7 @@ least-squares "oracle" that bounds each family."""
 
 import importlib
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -150,8 +151,12 @@ def default_reference_model(run, options=None):
     if options.get("reference_model"):
         return options["reference_model"]
     meta = getattr(run, "meta", {}) or {}
-    if meta.get("reference_model"):
-        return meta["reference_model"]
+    ref = meta.get("reference_model")
+    if ref:
+        # A relative file path in a recording's metadata is relative to the recording.
+        if isinstance(ref, str) and ref.endswith(".json") and not os.path.isabs(ref) and meta.get("source"):
+            ref = os.path.join(os.path.dirname(str(meta["source"])), ref)
+        return ref
     return FORMAT_REFERENCE_MODELS.get(meta.get("format"))
 
 

@@ -669,7 +669,10 @@ def record_runs(prepared, task, seeds, out_dir, delay_frames=0, compensator="non
     os.makedirs(out_dir, exist_ok=True)
     s = prepared.setup
     axis = make_task(task).axis
-    refpath = os.path.abspath(write_reference_model(prepared, axis, os.path.join(out_dir, "reference_model.json")))
+    write_reference_model(prepared, axis, os.path.join(out_dir, "reference_model.json"))
+    # Relative to the recording's folder (delaycomp.predictors resolves it there), so the
+    # folder can be moved.
+    refpath = "reference_model.json"
     args = [(prepared, task, int(sd), int(delay_frames), compensator,
              os.path.join(out_dir, f"{s.aircraft}-{task}-seed{int(sd):02d}.csv"), refpath, duration_s) for sd in seeds]
     out = []
