@@ -10,7 +10,13 @@
  *  - Every fallible call returns a dc_status; DC_OK is 0. On error, outputs
  *    are left untouched (no partial success).
  *  - Handles are opaque; dc_filter_free(NULL) is allowed.
- *  - No call panics or aborts; an internal error returns DC_INTERNAL.
+ *  - No call panics or aborts; an internal error returns DC_INTERNAL. A
+ *    channel count whose state would exceed 2 GiB is refused
+ *    (DC_INVALID_PARAMETER naming `channels`) rather than risk an abort on
+ *    allocation.
+ *  - Buffer lengths are checked before any buffer is read: a wrong or huge
+ *    length is DC_SHAPE. A buffer of zero length may be NULL. An output
+ *    buffer must not overlap an input buffer (DC_OVERLAP; no in-place use).
  *  - Non-finite input samples are replaced by the last finite value of the
  *    same input on the same channel (0 before the first), so finite input
  *    never yields a NaN output; dc_filter_nonfinite_count() counts them.
@@ -40,7 +46,8 @@ typedef enum dc_status {
     DC_INVALID_PARAMETER = 4, /**< a design parameter, kind or version is invalid */
     DC_SHAPE = 5,             /**< a buffer length does not match the filter */
     DC_BUFFER_TOO_SMALL = 6,  /**< a caller-supplied (text or value) buffer is too small */
-    DC_INTERNAL = 7           /**< internal error; free the handle */
+    DC_INTERNAL = 7,          /**< internal error; free the handle */
+    DC_OVERLAP = 8            /**< an output buffer overlaps an input buffer */
 } dc_status;
 
 /** Opaque filter handle. */
@@ -69,7 +76,8 @@ dc_status dc_filter_step(dc_filter *f, const double *x, size_t n_x, double *out,
 /**
  * Run n_samples frames. signals[i] points at n_samples * channels values of
  * input i, sample-major (signals[i][k * channels + ch]); out receives
- * n_samples * channels values in the same layout.
+ * n_samples * channels values in the same layout. With n_samples == 0 the
+ * call only checks f and n_signals, and signals and out may be NULL.
  */
 dc_status dc_filter_process(dc_filter *f, const double *const *signals, size_t n_signals, size_t n_samples,
                             double *out);
@@ -112,7 +120,7 @@ dc_status dc_filter_coefficients(const dc_filter *f, size_t channel, double *out
  */
 dc_status dc_filter_covariance(const dc_filter *f, size_t channel, double *out, size_t len, size_t *needed);
 
-/** A static description of a status code. */
+/** A static description of a status code ("unknown status code" for a value outside the enum). */
 const char *dc_status_str(dc_status s);
 
 /** The core's version, a static string. */

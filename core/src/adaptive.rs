@@ -254,7 +254,8 @@ impl Config {
             return Err(Error::param("delay_frames", format!("must be in 1..={MAX_DELAY_FRAMES}, got {delay_frames}")));
         }
         check("lambda", o.lambda, o.lambda > 0.0 && o.lambda <= 1.0, "in (0, 1]")?;
-        check("delta", o.delta, o.delta > 0.0, "> 0")?;
+        // P(0) = I/delta must be finite too (a subnormal delta overflows it).
+        check("delta", o.delta, o.delta > 0.0 && (1.0 / o.delta).is_finite(), "> 0 with a finite 1/delta")?;
         check("p_max", o.p_max, o.p_max > 0.0, "> 0")?;
         check("mu", o.mu, o.mu > 0.0, "> 0")?;
         check("relaxation", o.relaxation, o.relaxation > 0.0 && o.relaxation < 2.0, "in (0, 2)")?;
@@ -432,6 +433,11 @@ impl Adaptive {
         } else {
             0
         }
+    }
+
+    /// Bytes of heap one channel holds: the boxed state and its history rings.
+    pub fn heap_bytes(&self) -> usize {
+        std::mem::size_of::<Self>() + (self.vring.len() + self.yring.len()) * std::mem::size_of::<f64>()
     }
 
     /// Number of theta updates made (frames that passed the excitation gate).
@@ -803,6 +809,9 @@ mod tests {
         assert!(Config::new(a, 0, 12, Options::defaults(a, 3)).unwrap_err().to_string().contains("'taps'"));
         assert!(Config::new(a, 17, 12, Options::defaults(a, 3)).unwrap_err().to_string().contains("'taps'"));
         assert!(Config::new(a, 3, 0, Options::defaults(a, 3)).unwrap_err().to_string().contains("'delay_frames'"));
+        let mut o = Options::defaults(a, 3);
+        o.delta = 1e-320; // P(0) = I/delta would be infinite
+        assert!(Config::new(a, 3, 12, o).unwrap_err().to_string().contains("'options.delta'"));
         let mut o = Options::defaults(Algorithm::RobbinsMonro, 3);
         o.gain_c = 0.4;
         assert!(Config::new(Algorithm::RobbinsMonro, 3, 1, o).unwrap_err().to_string().contains("'options.gain_c'"));

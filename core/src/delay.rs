@@ -77,6 +77,11 @@ impl DelayLine {
         self.buf[(self.head + n - 1 - lag) % n]
     }
 
+    /// Bytes of heap this line holds (its ring).
+    pub fn heap_bytes(&self) -> usize {
+        self.buf.len() * std::mem::size_of::<f64>()
+    }
+
     /// Forget the history.
     pub fn reset(&mut self) {
         self.buf.fill(0.0);
@@ -95,13 +100,14 @@ pub struct LinearFractionalDelay {
 }
 
 impl LinearFractionalDelay {
-    /// `delay_frames >= 0`, finite.
+    /// `0 <= delay_frames < MAX_DELAY_FRAMES`, finite (the line keeps one
+    /// sample more than the whole part, so the bound is strict).
     pub fn new(delay_frames: f64) -> Result<Self> {
         if !delay_frames.is_finite() || delay_frames < 0.0 {
             return Err(Error::param("delay_frames", format!("must be finite and >= 0, got {delay_frames}")));
         }
-        if delay_frames > MAX_DELAY_FRAMES as f64 {
-            return Err(Error::param("delay_frames", format!("{delay_frames} exceeds the maximum {MAX_DELAY_FRAMES}")));
+        if delay_frames >= MAX_DELAY_FRAMES as f64 {
+            return Err(Error::param("delay_frames", format!("{delay_frames} must be below the maximum {MAX_DELAY_FRAMES}")));
         }
         let whole = delay_frames.floor() as usize;
         let frac = delay_frames - whole as f64;
@@ -130,6 +136,11 @@ impl LinearFractionalDelay {
             }
             self.line.process_block(&x[head..], &mut []);
         }
+    }
+
+    /// Bytes of heap this delay holds.
+    pub fn heap_bytes(&self) -> usize {
+        self.line.heap_bytes()
     }
 
     /// Forget the history.

@@ -4,10 +4,14 @@
 //! Conventions: opaque handles, `dc_<type>_<verb>` names, a [`DcStatus`]
 //! from every fallible call, no partial success (on error, outputs are left
 //! untouched), every export inside `catch_unwind` so no panic crosses the
-//! boundary, and `dc_filter_free(NULL)` allowed.
+//! boundary, and `dc_filter_free(NULL)` allowed. Buffer lengths are checked
+//! against the filter before any slice is formed, so a wrong or huge length is
+//! a `Shape` error, never an out-of-bounds access; a buffer of zero length may
+//! be NULL; an output buffer that overlaps an input buffer is refused
+//! (`Overlap`).
 #![allow(unsafe_code)]
 
-use std::ffi::{c_char, CStr};
+use std::ffi::{c_char, c_int, CStr};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use crate::error::Error;
@@ -33,6 +37,9 @@ pub enum DcStatus {
     BufferTooSmall = 6,
     /// An internal error (a caught panic); the handle should be freed.
     Internal = 7,
+    /// An output buffer overlaps an input buffer (in-place processing is not
+    /// supported: a delay line would read inputs it has already overwritten).
+    Overlap = 8,
 }
 
 /// Opaque filter handle.
@@ -52,13 +59,35 @@ unsafe fn write_msg(buf: *mut c_char, len: usize, msg: &str) {
         return;
     }
     let bytes = msg.as_bytes();
-    let n = bytes.len().min(len - 1);
+    // Truncate at a character boundary, so the C string stays valid UTF-8.
+    let mut n = bytes.len().min(len - 1);
+    while !msg.is_char_boundary(n) {
+        n -= 1;
+    }
     std::ptr::copy_nonoverlapping(bytes.as_ptr() as *const c_char, buf, n);
     *buf.add(n) = 0;
 }
 
 fn guard(f: impl FnOnce() -> DcStatus) -> DcStatus {
     catch_unwind(AssertUnwindSafe(f)).unwrap_or(DcStatus::Internal)
+}
+
+/// Run `f`, returning `fallback` if it panics (for exports without a status).
+fn guard_or<T>(fallback: T, f: impl FnOnce() -> T) -> T {
+    catch_unwind(AssertUnwindSafe(f)).unwrap_or(fallback)
+}
+
+/// Most doubles a slice may hold (its byte size must fit an `isize`).
+const MAX_SLICE_LEN: usize = isize::MAX as usize / std::mem::size_of::<f64>();
+
+/// True when `[a, a + na)` and `[b, b + nb)` (in doubles) share memory.
+fn overlaps(a: *const f64, na: usize, b: *const f64, nb: usize) -> bool {
+    if na == 0 || nb == 0 {
+        return false;
+    }
+    let (a0, b0) = (a as usize, b as usize);
+    let sz = std::mem::size_of::<f64>();
+    a0 < b0.saturating_add(nb.saturating_mul(sz)) && b0 < a0.saturating_add(na.saturating_mul(sz))
 }
 
 /// Build a filter from a NUL-terminated JSON design for `channels` channels.
@@ -109,9 +138,11 @@ pub unsafe extern "C" fn dc_filter_new(
 /// `f` must be NULL or a handle from `dc_filter_new` not yet freed.
 #[no_mangle]
 pub unsafe extern "C" fn dc_filter_free(f: *mut DcFilter) {
-    if !f.is_null() {
-        let _ = catch_unwind(AssertUnwindSafe(|| drop(Box::from_raw(f))));
-    }
+    guard_or((), || {
+        if !f.is_null() {
+            drop(Box::from_raw(f));
+        }
+    })
 }
 
 /// One frame: `x` holds `n_x = channels * n_inputs` values, channel-major
@@ -128,12 +159,25 @@ pub unsafe extern "C" fn dc_filter_step(
     n_out: usize,
 ) -> DcStatus {
     guard(|| {
-        if f.is_null() || x.is_null() || out.is_null() {
+        if f.is_null() {
             return DcStatus::NullPointer;
+        }
+        let filt = &mut (*f).0;
+        // Lengths first: no slice is formed from a length the filter does not
+        // expect (a huge one would read out of bounds).
+        let nc = filt.channels();
+        if n_x != nc * filt.inputs().len() || n_out != nc {
+            return DcStatus::Shape;
+        }
+        if x.is_null() || out.is_null() {
+            return DcStatus::NullPointer;
+        }
+        if overlaps(x, n_x, out, n_out) {
+            return DcStatus::Overlap;
         }
         let xs = std::slice::from_raw_parts(x, n_x);
         let os = std::slice::from_raw_parts_mut(out, n_out);
-        match (*f).0.step(xs, os) {
+        match filt.step(xs, os) {
             Ok(()) => DcStatus::Ok,
             Err(e) => status_of(&e),
         }
@@ -156,20 +200,30 @@ pub unsafe extern "C" fn dc_filter_process(
     out: *mut f64,
 ) -> DcStatus {
     guard(|| {
-        if f.is_null() || signals.is_null() || out.is_null() {
+        if f.is_null() {
             return DcStatus::NullPointer;
         }
         let filt = &mut (*f).0;
         let len = match n_samples.checked_mul(filt.channels()) {
-            Some(l) => l,
-            None => return DcStatus::Shape,
+            Some(l) if l <= MAX_SLICE_LEN => l,
+            _ => return DcStatus::Shape,
         };
         if n_signals != filt.inputs().len() {
             return DcStatus::Shape;
         }
+        if len == 0 {
+            // Nothing to run; the buffers may be NULL.
+            return DcStatus::Ok;
+        }
+        if signals.is_null() || out.is_null() {
+            return DcStatus::NullPointer;
+        }
         let ptrs = std::slice::from_raw_parts(signals, n_signals);
         if ptrs.iter().any(|p| p.is_null()) {
             return DcStatus::NullPointer;
+        }
+        if ptrs.iter().any(|p| overlaps(*p, len, out, len)) {
+            return DcStatus::Overlap;
         }
         let mut sl: [&[f64]; crate::filter::MAX_INPUTS] = [&[]; crate::filter::MAX_INPUTS];
         for (i, p) in ptrs.iter().enumerate() {
@@ -204,11 +258,7 @@ pub unsafe extern "C" fn dc_filter_reset(f: *mut DcFilter) -> DcStatus {
 /// `f` NULL or a live handle.
 #[no_mangle]
 pub unsafe extern "C" fn dc_filter_n_inputs(f: *const DcFilter) -> usize {
-    if f.is_null() {
-        0
-    } else {
-        (*f).0.inputs().len()
-    }
+    guard_or(0, || if f.is_null() { 0 } else { (*f).0.inputs().len() })
 }
 
 /// Number of channels (0 for NULL).
@@ -217,11 +267,7 @@ pub unsafe extern "C" fn dc_filter_n_inputs(f: *const DcFilter) -> usize {
 /// `f` NULL or a live handle.
 #[no_mangle]
 pub unsafe extern "C" fn dc_filter_channels(f: *const DcFilter) -> usize {
-    if f.is_null() {
-        0
-    } else {
-        (*f).0.channels()
-    }
+    guard_or(0, || if f.is_null() { 0 } else { (*f).0.channels() })
 }
 
 /// Non-finite input samples replaced by the last finite value (0 for NULL).
@@ -230,11 +276,7 @@ pub unsafe extern "C" fn dc_filter_channels(f: *const DcFilter) -> usize {
 /// `f` NULL or a live handle.
 #[no_mangle]
 pub unsafe extern "C" fn dc_filter_nonfinite_count(f: *const DcFilter) -> u64 {
-    if f.is_null() {
-        0
-    } else {
-        (*f).0.nonfinite_count()
-    }
+    guard_or(0, || if f.is_null() { 0 } else { (*f).0.nonfinite_count() })
 }
 
 /// Write the design as NUL-terminated JSON into `buf` (`len` bytes).
@@ -338,18 +380,22 @@ pub unsafe extern "C" fn dc_filter_covariance(
     })
 }
 
-/// A static description of a status code.
+/// A static description of a status code. The code is taken as the C
+/// `int` the enum is passed as, so an out-of-range value from C (which would
+/// be undefined behaviour as a Rust enum) gives "unknown status code".
 #[no_mangle]
-pub extern "C" fn dc_status_str(s: DcStatus) -> *const c_char {
+pub extern "C" fn dc_status_str(s: c_int) -> *const c_char {
     let msg: &'static [u8] = match s {
-        DcStatus::Ok => b"ok\0",
-        DcStatus::NullPointer => b"a required pointer was NULL\0",
-        DcStatus::Utf8 => b"JSON text is not UTF-8\0",
-        DcStatus::Json => b"JSON text does not parse\0",
-        DcStatus::InvalidParameter => b"invalid design parameter\0",
-        DcStatus::Shape => b"buffer length does not match the filter\0",
-        DcStatus::BufferTooSmall => b"buffer too small\0",
-        DcStatus::Internal => b"internal error\0",
+        0 => b"ok\0",
+        1 => b"a required pointer was NULL\0",
+        2 => b"JSON text is not UTF-8\0",
+        3 => b"JSON text does not parse\0",
+        4 => b"invalid design parameter\0",
+        5 => b"buffer length does not match the filter\0",
+        6 => b"buffer too small\0",
+        7 => b"internal error\0",
+        8 => b"an output buffer overlaps an input buffer\0",
+        _ => b"unknown status code\0",
     };
     msg.as_ptr() as *const c_char
 }
@@ -371,6 +417,18 @@ mod tests {
         let st = unsafe { dc_filter_new(j.as_ptr(), 1, &mut f, std::ptr::null_mut(), 0) };
         assert_eq!(st, DcStatus::Ok);
         f
+    }
+
+    #[test]
+    fn truncated_messages_stay_utf8() {
+        // "a" then two 2-byte characters; room for 2 bytes and the NUL.
+        let mut buf = [0x55 as c_char; 3];
+        unsafe { write_msg(buf.as_mut_ptr(), 3, "a\u{e9}\u{e9}") };
+        let s = unsafe { CStr::from_ptr(buf.as_ptr()) };
+        assert_eq!(s.to_str().unwrap(), "a");
+        let mut buf = [0x55 as c_char; 4];
+        unsafe { write_msg(buf.as_mut_ptr(), 4, "a\u{e9}\u{e9}") };
+        assert_eq!(unsafe { CStr::from_ptr(buf.as_ptr()) }.to_str().unwrap(), "a\u{e9}");
     }
 
     #[test]

@@ -17,6 +17,16 @@
 //! The filter's state therefore stays finite, and finite input never yields a
 //! NaN output afterwards. [`Filter::nonfinite_count`] tells how many samples
 //! were replaced.
+//!
+//! Finite is not the same as bounded: inputs or design coefficients near
+//! `f64::MAX` (about 1e308) can still overflow a sum or product to infinity
+//! (for example `y + t_d v`, or a lead/lag gain times the input). Divisions
+//! are guarded (see each kernel); overflow at such magnitudes is not.
+//!
+//! # Memory
+//! All state is allocated at construction; `step`, `process` and `reset`
+//! never allocate (`tests/no_alloc.rs`). A channel count whose state would
+//! exceed [`MAX_STATE_BYTES`] is refused with an error naming `channels`.
 
 use serde_json::Value;
 
@@ -29,6 +39,11 @@ pub const MAX_INPUTS: usize = 4;
 
 /// Largest channel count a filter accepts.
 pub const MAX_CHANNELS: usize = 1 << 20;
+
+/// Largest state, in bytes over all channels, a filter may allocate (2 GiB).
+/// A larger request is refused with an error naming `channels`: an allocation
+/// failure would abort the host process, which the C ABI promises never to do.
+pub const MAX_STATE_BYTES: usize = 1 << 31;
 
 #[derive(Debug, Clone)]
 struct Channel {
@@ -59,12 +74,26 @@ impl Filter {
         let stage = spec::build(&design)?;
         let inputs = stage.inputs();
         debug_assert!(inputs.len() <= MAX_INPUTS);
+        let per_channel = std::mem::size_of::<Channel>() + stage.heap_bytes();
+        let total = per_channel.checked_mul(channels).filter(|t| *t <= MAX_STATE_BYTES);
+        if total.is_none() {
+            return Err(Error::param(
+                "channels",
+                format!(
+                    "{channels} channel(s) of this design need {per_channel} bytes of state each, more than the core's limit of {MAX_STATE_BYTES} bytes in all"
+                ),
+            ));
+        }
         let ch = Channel { stage, held: [0.0; MAX_INPUTS] };
+        let mut all = Vec::new();
+        all.try_reserve_exact(channels)
+            .map_err(|_| Error::param("channels", format!("cannot allocate the state of {channels} channel(s)")))?;
+        all.resize(channels, ch);
         let mut design = design;
         if let Some(obj) = design.as_object_mut() {
             obj.entry("format_version").or_insert(Value::from(spec::FORMAT_VERSION));
         }
-        Ok(Filter { design, channels: vec![ch; channels], inputs, nonfinite: 0 })
+        Ok(Filter { design, channels: all, inputs, nonfinite: 0 })
     }
 
     /// The design as JSON text (with `format_version`).

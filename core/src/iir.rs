@@ -45,7 +45,8 @@ impl Iir {
         }
         let order = b.len().max(a.len()) - 1;
         if order > MAX_ORDER {
-            return Err(Error::param("b", format!("order {order} exceeds the core's maximum {MAX_ORDER}")));
+            let name = if a.len() > b.len() { "a" } else { "b" };
+            return Err(Error::param(name, format!("order {order} exceeds the core's maximum {MAX_ORDER}")));
         }
         if a[0] == 0.0 {
             return Err(Error::param("a", "a[0] must be non-zero"));
@@ -57,6 +58,13 @@ impl Iir {
         }
         for (i, x) in a.iter().enumerate() {
             aa[i] = x / a[0];
+        }
+        // Dividing by a tiny a[0] can overflow; an infinite coefficient would
+        // turn a zero input into NaN.
+        for (name, v) in [("b", &bb), ("a", &aa)] {
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(Error::param(name, format!("coefficients divided by a[0] = {} overflow", a[0])));
+            }
         }
         if !schur_cohn_stable(&aa[..=order]) {
             return Err(Error::param("a", format!("denominator {a:?} has a pole on or outside the unit circle")));
@@ -157,6 +165,7 @@ impl Iir {
 /// Schur-Cohn step-down test: true when every root of
 /// `a[0] z^n + a[1] z^(n-1) + ... + a[n]` lies strictly inside the unit circle.
 /// Allocation-free: works on a fixed-size copy.
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(|k| < 1)` also rejects NaN
 pub fn schur_cohn_stable(a: &[f64]) -> bool {
     let mut p = [0.0; MAX_ORDER + 1];
     let mut n = a.len() - 1;

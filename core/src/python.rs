@@ -2,13 +2,24 @@
 //! [`PyFilter`] in friendlier per-kind classes (`delaycomp.filters`).
 
 use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArray1, PyReadonlyArrayDyn, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::filter::Filter;
 
 fn to_py(e: crate::Error) -> PyErr {
     PyValueError::new_err(e.to_string())
+}
+
+/// A zeroed buffer of `n` doubles, or MemoryError (an infallible allocation
+/// that fails aborts the interpreter).
+fn zeros(n: Option<usize>, what: &str) -> PyResult<Vec<f64>> {
+    let n = n.ok_or_else(|| PyMemoryError::new_err(format!("{what} is too large")))?;
+    let mut v = Vec::new();
+    v.try_reserve_exact(n)
+        .map_err(|_| PyMemoryError::new_err(format!("cannot allocate {what} ({n} values)")))?;
+    v.resize(n, 0.0);
+    Ok(v)
 }
 
 /// A runtime filter built from a JSON design, on `channels` independent channels.
@@ -71,7 +82,7 @@ impl PyFilter {
         let mut out = vec![0.0; self.inner.channels()];
         let xs = x.as_slice()?;
         self.inner.step(xs, &mut out).map_err(to_py)?;
-        Ok(out.into_pyarray(py).reshape(vec![self.inner.channels()])?)
+        out.into_pyarray(py).reshape(vec![self.inner.channels()])
     }
 
     /// One frame of a single-channel filter from a list of floats: the cheap
@@ -92,13 +103,11 @@ impl PyFilter {
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let (shape, slices) = self.check_signals(&signals)?;
         let total: usize = shape.iter().product();
+        let mut out = zeros(Some(total), "the output")?;
         let inner = &mut self.inner;
-        let out = py.allow_threads(|| {
-            let mut out = vec![0.0; total];
-            inner.process(&slices, &mut out).map(|_| out)
-        });
+        let out = py.allow_threads(|| inner.process(&slices, &mut out).map(|_| out));
         let out = out.map_err(to_py)?;
-        Ok(out.into_pyarray(py).reshape(shape)?)
+        out.into_pyarray(py).reshape(shape)
     }
 
     /// Like `process`, and also the coefficients after every frame: returns
@@ -111,12 +120,10 @@ impl PyFilter {
         let (shape, slices) = self.check_signals(&signals)?;
         let total: usize = shape.iter().product();
         let ncoef = self.inner.n_coefficients();
+        let mut out = zeros(Some(total), "the output")?;
+        let mut hist = zeros(total.checked_mul(ncoef), "the coefficient history")?;
         let inner = &mut self.inner;
-        let res = py.allow_threads(|| {
-            let mut out = vec![0.0; total];
-            let mut hist = vec![0.0; total * ncoef];
-            inner.process_with_coefficients(&slices, &mut out, &mut hist).map(|_| (out, hist))
-        });
+        let res = py.allow_threads(|| inner.process_with_coefficients(&slices, &mut out, &mut hist).map(|_| (out, hist)));
         let (out, hist) = res.map_err(to_py)?;
         let mut hshape = shape.clone();
         hshape.push(ncoef);

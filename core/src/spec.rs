@@ -14,8 +14,8 @@
 //!
 //! | kind | required keys | optional keys |
 //! |---|---|---|
-//! | `delay_line` | `frames` (integer >= 0) | |
-//! | `fractional_delay` | `delay_frames` (>= 0) | `method` = `"linear"` |
+//! | `delay_line` | `frames` (integer, 0..=65536) | |
+//! | `fractional_delay` | `delay_frames` (0 <= d < 65536) | `method` = `"linear"` |
 //! | `pade_delay` | `b`, `a` (z^-1 coefficients, Eq. (2.7)) | |
 //! | `leadlag` | `b`, `a` (Eq. (3.8)) | |
 //! | `extrapolator` | `delay_s` | |
@@ -76,7 +76,7 @@ pub fn parse(text: &str) -> Result<Value> {
 pub fn build(design: &Value) -> Result<Stage> {
     let obj = design.as_object().ok_or_else(|| Error::param("design", "must be a JSON object"))?;
     if let Some(v) = obj.get("format_version") {
-        let v = v.as_u64().ok_or_else(|| Error::param("format_version", format!("must be a positive integer, got {v}")))?;
+        let v = v.as_u64().ok_or_else(|| Error::param("format_version", format!("must be a non-negative integer, got {v}")))?;
         if v > FORMAT_VERSION {
             return Err(Error::UnsupportedVersion(v));
         }
@@ -105,10 +105,7 @@ pub fn build(design: &Value) -> Result<Stage> {
         "extrapolator" => Ok(Stage::Velocity(VelocityFir::extrapolator(get_f64(obj, "delay_s")?)?)),
         "mcfarland" => Ok(Stage::Velocity(VelocityFir::new(&get_vec(obj, "b")?)?)),
         "spike_reduction" => {
-            let mu = match obj.get("mu") {
-                None => DEFAULT_MU,
-                Some(_) => get_f64(obj, "mu")?,
-            };
+            let mu = get_f64_or(obj, "mu", DEFAULT_MU)?;
             let inner = obj.get("inner").ok_or_else(|| Error::param("inner", "is missing: the predictor to follow"))?;
             let inner = build(inner).map_err(|e| nest("inner", e))?;
             if inner.inputs()[0] != "y" {
@@ -169,6 +166,11 @@ pub fn get_matrix(obj: &Map<String, Value>, key: &str) -> Result<Vec<Vec<f64>>> 
 fn nest(prefix: &str, e: Error) -> Error {
     match e {
         Error::InvalidParameter { name, reason } => Error::InvalidParameter { name: format!("{prefix}.{name}"), reason },
+        Error::UnknownKind(k) => Error::param(format!("{prefix}.kind"), format!("unknown filter kind {k:?}")),
+        Error::UnsupportedVersion(v) => Error::param(
+            format!("{prefix}.format_version"),
+            format!("{v} is newer than this core reads ({FORMAT_VERSION})"),
+        ),
         other => other,
     }
 }
@@ -195,7 +197,7 @@ pub fn get_f64_or(obj: &Map<String, Value>, key: &str, default: f64) -> Result<f
 pub fn get_uint(obj: &Map<String, Value>, key: &str) -> Result<usize> {
     let v = obj.get(key).ok_or_else(|| Error::param(key, "is missing"))?;
     v.as_u64()
-        .map(|x| x as usize)
+        .and_then(|x| usize::try_from(x).ok())
         .ok_or_else(|| Error::param(key, format!("must be a non-negative integer, got {v}")))
 }
 

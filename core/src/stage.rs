@@ -151,6 +151,19 @@ impl Stage {
         }
     }
 
+    /// Bytes of heap one channel of this stage holds (boxes and rings), for
+    /// the memory check of [`crate::filter::Filter`].
+    pub fn heap_bytes(&self) -> usize {
+        match self {
+            Stage::Delay(d) => d.heap_bytes(),
+            Stage::LinearDelay(d) => d.heap_bytes(),
+            Stage::Spike(inner, _) => std::mem::size_of::<Stage>() + inner.heap_bytes(),
+            Stage::Adaptive(f) => f.heap_bytes(),
+            Stage::StateSpace(_) => std::mem::size_of::<StateSpaceFull>(),
+            Stage::PadeDelay(_) | Stage::LeadLag(_) | Stage::Velocity(_) | Stage::StateSpaceCoeff(_) => 0,
+        }
+    }
+
     /// Frames at which spike reduction acted (0 for other kinds).
     pub fn spikes(&self) -> u64 {
         match self {
