@@ -2,24 +2,13 @@
 //! [`PyFilter`] in friendlier per-kind classes (`delaycomp.filters`).
 
 use numpy::{IntoPyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArray1, PyReadonlyArrayDyn, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyMemoryError, PyValueError};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use crate::filter::Filter;
 
 fn to_py(e: crate::Error) -> PyErr {
     PyValueError::new_err(e.to_string())
-}
-
-/// A zeroed buffer of `n` doubles, or MemoryError (an infallible allocation
-/// that fails aborts the interpreter).
-fn zeros(n: Option<usize>, what: &str) -> PyResult<Vec<f64>> {
-    let n = n.ok_or_else(|| PyMemoryError::new_err(format!("{what} is too large")))?;
-    let mut v = Vec::new();
-    v.try_reserve_exact(n)
-        .map_err(|_| PyMemoryError::new_err(format!("cannot allocate {what} ({n} values)")))?;
-    v.resize(n, 0.0);
-    Ok(v)
 }
 
 /// A runtime filter built from a JSON design, on `channels` independent channels.
@@ -102,12 +91,15 @@ impl PyFilter {
         signals: Vec<PyReadonlyArrayDyn<'py, f64>>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let (shape, slices) = self.check_signals(&signals)?;
-        let total: usize = shape.iter().product();
-        let mut out = zeros(Some(total), "the output")?;
+        // A numpy-allocated output: numpy backs large arrays with huge pages, which
+        // saves the page faults of a Vec (a third of the cost of a delay line).
+        // Safety: `process` writes every element before the array is returned, and no
+        // other reference to the new array exists while the GIL is released.
+        let out = unsafe { PyArrayDyn::<f64>::new(py, shape, false) };
+        let buf = unsafe { out.as_slice_mut() }?;
         let inner = &mut self.inner;
-        let out = py.allow_threads(|| inner.process(&slices, &mut out).map(|_| out));
-        let out = out.map_err(to_py)?;
-        out.into_pyarray(py).reshape(shape)
+        py.allow_threads(|| inner.process(&slices, buf)).map_err(to_py)?;
+        Ok(out)
     }
 
     /// Like `process`, and also the coefficients after every frame: returns
@@ -118,16 +110,16 @@ impl PyFilter {
         signals: Vec<PyReadonlyArrayDyn<'py, f64>>,
     ) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
         let (shape, slices) = self.check_signals(&signals)?;
-        let total: usize = shape.iter().product();
         let ncoef = self.inner.n_coefficients();
-        let mut out = zeros(Some(total), "the output")?;
-        let mut hist = zeros(total.checked_mul(ncoef), "the coefficient history")?;
-        let inner = &mut self.inner;
-        let res = py.allow_threads(|| inner.process_with_coefficients(&slices, &mut out, &mut hist).map(|_| (out, hist)));
-        let (out, hist) = res.map_err(to_py)?;
         let mut hshape = shape.clone();
         hshape.push(ncoef);
-        Ok((out.into_pyarray(py).reshape(shape)?, hist.into_pyarray(py).reshape(hshape)?))
+        // Safety: as in `process`, every element of both arrays is written.
+        let out = unsafe { PyArrayDyn::<f64>::new(py, shape, false) };
+        let hist = unsafe { PyArrayDyn::<f64>::new(py, hshape, false) };
+        let (obuf, hbuf) = unsafe { (out.as_slice_mut()?, hist.as_slice_mut()?) };
+        let inner = &mut self.inner;
+        py.allow_threads(|| inner.process_with_coefficients(&slices, obuf, hbuf)).map_err(to_py)?;
+        Ok((out, hist))
     }
 
     /// Current coefficients of `channel` (see `Filter::coefficients` in Rust).
