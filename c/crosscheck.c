@@ -104,6 +104,11 @@ static int check_errors(void) {
     double x[4] = {1, 2, 3, 4}, y[2];
     if (dc_filter_step(f, x, 3, y, 2) != DC_SHAPE) { fprintf(stderr, "wrong step length accepted\n"); bad = 1; }
     if (dc_filter_step(f, x, 4, y, 2) != DC_OK || fabs(y[0] - 1.2) > 1e-15 || fabs(y[1] - 3.4) > 1e-15) { fprintf(stderr, "two-channel step wrong\n"); bad = 1; }
+    /* In-place processing is refused; zero frames need no buffers. */
+    double buf[4] = {1, 2, 3, 4};
+    const double *sigs[2] = {buf, buf + 2};
+    if (dc_filter_process(f, sigs, 2, 1, buf) != DC_OVERLAP) { fprintf(stderr, "in-place process accepted\n"); bad = 1; }
+    if (dc_filter_process(f, NULL, 2, 0, NULL) != DC_OK) { fprintf(stderr, "zero frames refused\n"); bad = 1; }
     size_t need = 0;
     if (dc_filter_to_json(f, NULL, 0, &need) != DC_BUFFER_TOO_SMALL || need < 10) { fprintf(stderr, "to_json size query failed\n"); bad = 1; }
     char js[512];
