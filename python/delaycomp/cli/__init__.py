@@ -38,8 +38,26 @@ def build_parser():
     return parser
 
 
+def _single_threaded_blas():
+    # The commands parallelize over processes and their linear algebra is on small
+    # matrices, where a BLAS worker thread only spins: it cost a quarter of the demo's
+    # CPU time. Limit the libraries already loaded, and children through the environment.
+    import os
+
+    if any(v in os.environ for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")):
+        return  # the user's choice stands
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # an optional speed-up, not a requirement
+        return
+    threadpool_limits(1)
+
+
 def main(argv=None):
     """Entry point of the ``delaycomp`` script; returns the exit status."""
+    _single_threaded_blas()
     parser = build_parser()
     args = parser.parse_args(argv)
     return run_handler(parser, args)
