@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import DelaycompError
 
-__all__ = ["Parser", "UsageError", "run_handler", "print_json", "float_arg", "positive_float", "int_list", "float_list"]
+__all__ = ["Parser", "UsageError", "run_handler", "print_json", "float_arg", "positive_float", "int_list", "float_list", "names_arg", "seeds_arg"]
 
 
 class Parser(__import__("argparse").ArgumentParser):
@@ -94,6 +94,28 @@ def int_list(text):
         return [int(t) for t in text.split(",") if t.strip()]
     except ValueError:
         raise UsageErrorArg(f"not a comma-separated list of integers: {text!r}") from None
+
+
+def names_arg(text, known, option, what="name"):
+    """Comma-separated names for ``option``, each one of ``known`` (UsageError otherwise)."""
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [n for n in names if n not in known]
+    if bad:
+        raise UsageError(f"{option}: unknown {what} {bad[0]!r}; known: {', '.join(known)}")
+    if not names:
+        raise UsageError(f"{option}: give at least one {what}")
+    return names
+
+
+def seeds_arg(text, option="--seeds"):
+    """Comma-separated integer seeds for ``option``, at least one (UsageError otherwise)."""
+    try:
+        seeds = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise UsageError(f"{option}: not a comma-separated list of integers: {text!r}") from None
+    if not seeds:
+        raise UsageError(f"{option}: give at least one seed")
+    return seeds
 
 
 import argparse as _argparse  # noqa: E402

@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 
-from ._common import UsageError, print_json
+from ._common import UsageError, names_arg, print_json
 
 __all__ = ["register", "ALGORITHMS", "coefficient_records"]
 
@@ -80,10 +80,7 @@ def coefficient_records(run, delay_frames, algorithms=DEFAULT_ALGORITHMS, taps=3
 def _run(args):
     from ..readers import read_run
 
-    algs = [a.strip() for a in args.algorithms.split(",") if a.strip()]
-    unknown = [a for a in algs if a not in ALGORITHMS]
-    if unknown:
-        raise UsageError(f"unknown algorithm(s) {unknown}; choose from {list(ALGORITHMS)}")
+    algs = names_arg(args.algorithms, ALGORITHMS, "--algorithms", "algorithm")
     if args.delay_frames < 1:
         raise UsageError(f"--delay-frames must be >= 1, got {args.delay_frames}")
     if not 1 <= args.taps <= 16:

@@ -7,7 +7,7 @@ import os
 import sys
 import time
 
-from ._common import UsageError, print_json
+from ._common import UsageError, print_json, seeds_arg
 from .simulate import progress_bar
 
 __all__ = ["register", "format_table_5_5", "format_table_5_6", "format_gain_table"]
@@ -115,12 +115,7 @@ def _run(args):
         raise UsageError(f"--runs must be >= 1, got {args.runs}")
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
-    try:
-        seeds = [int(t) for t in args.seeds.split(",") if t.strip()]
-    except ValueError:
-        raise UsageError(f"--seeds: not a comma-separated list of integers: {args.seeds!r}") from None
-    if not seeds:
-        raise UsageError("--seeds: give at least one seed")
+    seeds = seeds_arg(args.seeds)
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise UsageError(f"-o {args.output}: exists and is not a directory")
     n_runs = 4 if args.quick else args.runs

@@ -4,7 +4,7 @@ import math
 import sys
 import warnings
 
-from ._common import UsageError, float_list, int_list, print_json
+from ._common import UsageError, float_list, int_list, names_arg, print_json
 
 __all__ = ["register"]
 
@@ -94,10 +94,7 @@ def _run(args):
     from ..predictors import REGISTRY
     from ..readers import read_run
 
-    preds = [p.strip() for p in args.predictors.split(",") if p.strip()]
-    unknown = [p for p in preds if p not in REGISTRY]
-    if unknown:
-        raise UsageError(f"unknown predictor(s) {', '.join(unknown)}; known: {', '.join(REGISTRY)}")
+    preds = names_arg(args.predictors, list(REGISTRY), "--predictors", "predictor")
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     if args.warmup is not None and not (args.warmup >= 0 and math.isfinite(args.warmup)):

@@ -4,10 +4,10 @@ delays, with a table and an HTML report."""
 import math
 import os
 
-from ._common import UsageError, print_json
+from ._common import UsageError, names_arg, print_json, seeds_arg
 from .simulate import add_setup_args, progress_bar, setup_from_args
 
-__all__ = ["register", "parse_delays", "parse_names", "format_summary"]
+__all__ = ["register", "parse_delays", "format_summary"]
 
 
 def parse_delays(text):
@@ -27,15 +27,6 @@ def parse_delays(text):
     if not out:
         raise UsageError("--delays: give at least one delay")
     return out
-
-
-def parse_names(text, known, option):
-    """Comma-separated names, each in ``known``."""
-    names = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [n for n in names if n not in known]
-    if bad or not names:
-        raise UsageError(f"{option}: unknown {bad[0]!r}; known: {', '.join(known)}" if bad else f"{option}: empty")
-    return names
 
 
 def format_summary(result):
@@ -99,13 +90,8 @@ def _run(args):
     from ..sim.report import experiment_section, write_html
 
     delays = parse_delays(args.delays)
-    comps = parse_names(args.compensators, COMPENSATORS, "--compensators")
-    try:
-        seeds = [int(t) for t in args.seeds.split(",") if t.strip()]
-    except ValueError:
-        raise UsageError(f"--seeds: not a comma-separated list of integers: {args.seeds!r}") from None
-    if not seeds:
-        raise UsageError("--seeds: give at least one seed")
+    comps = names_arg(args.compensators, COMPENSATORS, "--compensators", "compensator")
+    seeds = seeds_arg(args.seeds)
     try:
         band = tuple(float(t) for t in args.band.split(","))
     except ValueError:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import DesignError
+from ..topodetic import euler_accelerations_step
 
 __all__ = [
     "JSBSimAircraft",
@@ -304,7 +305,6 @@ class JSBSimAircraft:
         self._xy = [0.0, 0.0]
         psi0 = fdm["attitude/psi-rad"]
         self._cn, self._ce = -math.sin(psi0), math.cos(psi0)
-        self._bind()
         return self
 
     @property
@@ -334,70 +334,6 @@ class JSBSimAircraft:
         return d
 
     # -- per frame -----------------------------------------------------
-    def _bind(self):
-        """Per-frame closures over local names (attribute look-ups per frame cost more than
-        the arithmetic); they replace :meth:`observe` and :meth:`act` on the instance."""
-        g_phi, g_theta, g_p, g_q, g_r, g_pd, g_qd, g_rd = self._get
-        log = self._log.extend
-        h = self._half_dt
-        sin, cos, tan = math.sin, math.cos, math.tan
-
-        def observe():
-            phi = g_phi()
-            theta = g_theta()
-            p = g_p()
-            q = g_q()
-            r = g_r()
-            pd = g_pd()
-            qd = g_qd()
-            rd = g_rd()
-            log((phi, theta, p, q, r, pd, qd, rd))
-            sp = sin(phi)
-            cp = cos(phi)
-            tt = tan(theta)
-            a = q * sp + r * cp
-            return (phi, p + a * tt - h * (pd + (qd * sp + rd * cp) * tt),
-                    theta, q * cp - r * sp - h * (qd * cp - rd * sp))
-
-        ta = self.trim["aileron"]
-        te = self.trim["elevator"]
-        set_ail, set_elev = self._set_ail, self._set_elev
-        run = self._fdm.run
-        substeps = self.substeps
-        track = bool(getattr(self, "track_lateral", True))
-        xy = self._xy
-        cross_rate = self._cross_rate
-        T = self.frame_s
-
-        def act(u_roll, u_pitch):
-            a = ta + u_roll
-            e = te - u_pitch
-            a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
-            e = -1.0 if e < -1.0 else (1.0 if e > 1.0 else e)
-            set_ail(a)
-            set_elev(e)
-            if substeps == 2:
-                run()
-                run()
-            else:
-                for _ in range(substeps):
-                    run()
-            if track:
-                xy[1] += cross_rate() * T
-            return a - ta, te - e
-
-        from ..topodetic import euler_accelerations_step
-
-        last = self._log
-
-        def ddy_now(axis):
-            phid, thetad, _ = euler_accelerations_step(*last[-8:])
-            return phid if axis == "roll" else thetad
-
-        self.observe = observe
-        self.act = act
-        self.ddy_now = ddy_now
-
     def frame_functions(self, axis, rate=True, accel=False):
         """Per-frame closures for a loop with ``axis`` as the task axis (after :meth:`start`).
 
@@ -542,8 +478,6 @@ class JSBSimAircraft:
     def ddy_now(self, axis):
         """y'' of ``axis`` at the last observed frame, Eq. (F.4) (for compensators that
         take y'')."""
-        from ..topodetic import euler_accelerations_step
-
         phid, thetad, _ = euler_accelerations_step(*self._log[-8:])
         return phid if axis == "roll" else thetad
 
@@ -570,7 +504,8 @@ class JSBSimAircraft:
         run = self._fdm.run
         for _ in range(self.substeps):
             run()
-        self._xy[1] += self._cross_rate() * self.frame_s
+        if self.track_lateral:
+            self._xy[1] += self._cross_rate() * self.frame_s
         return a - ta, te - e
 
     def _cross_rate(self):

@@ -3,6 +3,7 @@ and their metrics (tracking RMSE, stick PSD, crossover and phase margin from dat
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
@@ -577,22 +578,17 @@ def run_experiment(setup=None, task="roll-tracking", delays_ms=(0, 100, 200, 300
                 jobs_list.append((prepared, task, int(sd), n, c, tuple(band_hz), i == 0, tuple(async_delays_s)))
     rows, examples, bins = [], {}, {}
     total = len(jobs_list)
-    if jobs > 1 and total > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+    with contextlib.ExitStack() as stack:
+        if jobs > 1 and total > 1:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
 
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=int(jobs), mp_context=ctx) as ex:
-            for i, (row, r, b) in enumerate(ex.map(_job, jobs_list, chunksize=1)):
-                rows.append(row)
-                bins.setdefault((row["compensator"], row["delay_frames"]), []).append(b)
-                if r is not None:
-                    examples[(row["compensator"], row["delay_frames"])] = r
-                if progress:
-                    progress(i + 1, total)
-    else:
-        for i, a in enumerate(jobs_list):
-            row, r, b = _job(a)
+            ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+            ex = stack.enter_context(ProcessPoolExecutor(max_workers=int(jobs), mp_context=ctx))
+            results = ex.map(_job, jobs_list, chunksize=1)
+        else:
+            results = map(_job, jobs_list)
+        for i, (row, r, b) in enumerate(results):
             rows.append(row)
             bins.setdefault((row["compensator"], row["delay_frames"]), []).append(b)
             if r is not None:
