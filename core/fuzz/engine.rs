@@ -239,6 +239,18 @@ pub fn kinds() -> Vec<Kind> {
         let c4 = if name.contains("coeff") { d["c"][4].as_f64().unwrap() } else { full_c4(&d) };
         add(&format!("{label} leak 5 s"), leaky, Some(0), Some(0), Some(leak_bound(c4, 1.0, tau, FRAME_S, MAX_ABS)));
     }
+    // The gain-scheduled kind (src/scheduled.rs): Model II's row and two
+    // perturbed rows over s in [0, 2]; the tails' s sweeps past both ends.
+    let d = vector("state_space_coeff_model_ii");
+    let c: Vec<f64> = d["c"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let rows: Vec<Vec<f64>> = [1.0, 1.1, 0.8].iter().map(|g| c.iter().map(|x| x * g).collect()).collect();
+    let sched = serde_json::json!({"kind": "state_space_scheduled", "schedule": [0.0, 1.0, 2.0], "c": rows,
+        "frame_s": FRAME_S, "integral_u_weight": [1.0, 1.2, 0.7], "integral_y_weight": [0.0, -0.1, 0.0]});
+    add("state_space_scheduled", sched.clone(), Some(0), Some(0), None);
+    let mut leaky = sched;
+    leaky["integral_leak_s"] = 5.0.into();
+    // Worst row: |c4| 1.1 c4, weight |w_u| + |w_y| 1.3.
+    add("state_space_scheduled leak 5 s", leaky, Some(0), Some(0), Some(leak_bound(1.1 * c[4], 1.3, 5.0, FRAME_S, MAX_ABS)));
     out
 }
 
@@ -286,7 +298,7 @@ impl Normal {
             scale: total,
         }
     }
-    /// Inputs of frame k (names as the filter's: x | y | y, dy | y, dy, ddy, u).
+    /// Inputs of frame k (names as the filter's: x | y | y, dy | y, dy, ddy, u | y, dy, ddy, u, s).
     pub fn frame(&self, k: usize, ni: usize, out: &mut [f64]) {
         let t = k as f64 * FRAME_S;
         let (mut y, mut dy, mut ddy) = (self.offset, 0.0, 0.0);
@@ -297,7 +309,9 @@ impl Normal {
             ddy -= self.amp[i] * self.w[i] * self.w[i] * a.sin();
         }
         let u = 0.5 * self.scale * (self.u_w * t).sin();
-        let all = [y, dy, ddy, u];
+        // A fifth input for the scheduled kind: a slow scheduling variable.
+        let s = 1.0 + 1.3 * (0.37 * t + self.ph[0]).sin();
+        let all = [y, dy, ddy, u, s];
         out[..ni].copy_from_slice(&all[..ni]);
     }
 }
@@ -445,7 +459,7 @@ pub fn trial(kind: &Kind, class: Class, history: bool, c_abi: bool, rng: &mut Rn
         let n_adv = rng2.int(1, 400);
         let n_tail = kind.tail_len(class, history);
         let mut sig = vec![Vec::with_capacity(n_pre + n_adv + n_tail); ni];
-        let mut buf = [0.0; 4];
+        let mut buf = [0.0; 5];
         for k in 0..n_pre {
             pre_sig.frame(k, ni, &mut buf);
             for i in 0..ni {

@@ -24,6 +24,7 @@ pub mod stage;
 pub mod statespace;
 pub mod velocity;
 pub mod json;
+pub mod scheduled;
 
 #[cfg(feature = "python")]
 #[allow(unsafe_code)]

@@ -36,6 +36,7 @@
 //! | `bank` | `channels` (a list of designs, one per channel, e.g. per axis) | `names` (one string per design) |
 //! | `pose_constant_velocity`, `pose_desp`, `pose_kalman`, `pose_dis`, `pose_tangent` | see [`crate::pose`] | |
 //! | `change_detecting` | `inner` (an `adaptive` design) | `variance_ratio` (4), `threshold` or `false_alarm_frames` (216000), `block_frames` (inner `delay_frames`), `z_max`, `memory_frames` (600), `warmup_frames` (120), `holdoff_frames` (60), `restart` (`"covariance"`, `"batch"`, `"none"`), `reset_delta` (inner delta); see [`crate::change`] |
+//! | `state_space_scheduled` | `schedule` (2..=32 increasing breakpoints of the scheduling variable), `c` (one row of 5 per breakpoint), `frame_s` | `integral_u_weight`, `integral_y_weight` (one per breakpoint; 1 and 0), `integral_init` (0), `integral_leak_s`, `schedule_variable` (name and unit, informational); see [`crate::scheduled`] |
 //!
 //! Inputs: delays take `x`; lead/lag `y`; `extrapolator`, `mcfarland` and
 //! `adaptive` take `y, dy`; `state_space_coeff` and `state_space` take
@@ -43,6 +44,8 @@
 //! the trapezoidal integral of `integral_u_weight * u + integral_y_weight * y`
 //! starting at `integral_init` ([`crate::statespace`]). Pose kinds take
 //! `qw, qx, qy, qz, px, py, pz` and write seven outputs (the predicted pose).
+//! `state_space_scheduled` takes `y, dy, ddy, u, s`, `s` the scheduling
+//! variable ([`crate::scheduled`]).
 //!
 //! A `bank` is built by [`crate::filter::Filter`] itself (one stage per
 //! channel); its inputs are the longest of its designs' inputs.
@@ -83,6 +86,7 @@
 //! | `adaptive` (all) | input guard; no learning while a disturbed sample is in the window (n + m frames) | 0 after non-finite or rejected input from a fresh start (exact); after history, theta/P are exactly those before the disturbance |
 //! | `adaptive` (all), after normal history or finite garbage | what was learnt is memory by design: `rls`, `sa`, `robbins_monro` keep it (decreasing gains), `rls_forgetting`, `sa_forgetting`, `lms`, `kaczmarz` forget it only as fast as the excitation of every direction allows | not bounded; output finite, \|theta_i\| <= `theta_max`, P capped (measured in `docs/robustness.md`) |
 //! | `state_space_coeff`, `state_space` | input guard; the integral restarts at `integral_init` at the first clean frame after a disturbed one | 0 after non-finite or rejected input (exact); after finite garbage: with `integral_leak_s` = tau, `(ln(max_abs T/s) + 14) tau / T`; without it, only when the integral weights are 0 |
+//! | `state_space_scheduled` | as `state_space_coeff`; a garbage scheduling input only selects a (clamped) row | as `state_space_coeff` |
 
 use serde_json::{Map, Value};
 
@@ -149,6 +153,10 @@ fn used_keys(kind: &str) -> Option<&'static [&'static str]> {
         }
         "state_space" => {
             const K: [&str; 9] = ["phi", "psi_b", "c_out", "state_map", INTEGRAL[0], INTEGRAL[1], INTEGRAL[2], INTEGRAL[3], INTEGRAL[4]];
+            &K
+        }
+        "state_space_scheduled" => {
+            const K: [&str; 8] = ["schedule", "c", INTEGRAL[0], INTEGRAL[1], INTEGRAL[2], INTEGRAL[3], INTEGRAL[4], "schedule_variable"];
             &K
         }
         _ => return None,
@@ -237,6 +245,7 @@ pub fn build(design: &Value) -> Result<Stage> {
             let f = StateSpaceFull::new(&phi, &get_vec(obj, "psi_b")?, &get_vec(obj, "c_out")?, &map, integral(obj)?)?;
             Ok(Stage::StateSpace(Box::new(f)))
         }
+        "state_space_scheduled" => Ok(Stage::Scheduled(Box::new(crate::scheduled::from_json(obj)?))),
         "bank" => Err(Error::param("kind", "a bank (one design per channel) is a whole filter and cannot be nested")),
         pose if pose.starts_with("pose_") => match crate::pose::PosePredictor::from_json(pose, obj) {
             Some(p) => Ok(Stage::Pose(Box::new(p?))),

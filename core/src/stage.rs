@@ -9,6 +9,7 @@ use crate::pose::{PosePredictor, POSE_OUTPUTS};
 use crate::statespace::{StateSpaceCoeff, StateSpaceFull};
 use crate::spike::SpikeReducer;
 use crate::velocity::VelocityFir;
+use crate::scheduled::Scheduled;
 
 /// Names of the input signals of a filter, in the order `step` takes them.
 pub type Inputs = &'static [&'static str];
@@ -46,6 +47,8 @@ pub enum Stage {
     Pose(Box<PosePredictor>),
     /// Adaptive predictor with a CUSUM change detector ([`crate::change`]).
     Change(Box<ChangeDetecting>),
+    /// Gain-scheduled five-coefficient predictor, Eq. (D.6) tabulated ([`crate::scheduled`]).
+    Scheduled(Box<Scheduled>),
 }
 
 impl Stage {
@@ -66,6 +69,7 @@ impl Stage {
             Stage::StateSpaceCoeff(f) => f.step(x[0], x[1], x[2], x[3]),
             Stage::StateSpace(f) => f.step(x[0], x[1], x[2], x[3]),
             Stage::Change(f) => f.step(x[0], x[1]),
+            Stage::Scheduled(f) => f.step(x[0], x[1], x[2], x[3], x[4]),
             Stage::Pose(f) => {
                 let mut o = [0.0; POSE_OUTPUTS];
                 f.step(x, &mut o);
@@ -138,6 +142,7 @@ impl Stage {
             Stage::StateSpaceCoeff(_) | Stage::StateSpace(_) => INPUTS_Y_DY_DDY_U,
             Stage::Spike(inner, _) => inner.inputs(),
             Stage::Pose(f) => f.inputs(),
+            Stage::Scheduled(_) => crate::scheduled::INPUTS,
         }
     }
 
@@ -156,6 +161,7 @@ impl Stage {
             Stage::StateSpaceCoeff(f) => f.disturb(),
             Stage::StateSpace(f) => f.disturb(),
             Stage::Change(f) => f.disturb(),
+            Stage::Scheduled(f) => f.disturb(),
             _ => {}
         }
     }
@@ -194,6 +200,7 @@ impl Stage {
             Stage::StateSpace(f) => f.reset(),
             Stage::Pose(f) => f.reset(),
             Stage::Change(f) => f.reset(),
+            Stage::Scheduled(f) => f.reset(),
         }
     }
 
@@ -208,6 +215,7 @@ impl Stage {
             Stage::Velocity(f) => f.coefficients(),
             Stage::StateSpaceCoeff(f) => f.coefficients(),
             Stage::Spike(inner, _) => inner.coefficients(),
+            Stage::Scheduled(f) => f.coefficients(),
             _ => &[],
         }
     }
@@ -244,6 +252,7 @@ impl Stage {
             Stage::StateSpace(_) => std::mem::size_of::<StateSpaceFull>(),
             Stage::Pose(f) => std::mem::size_of::<PosePredictor>() + f.heap_bytes(),
             Stage::Change(f) => f.heap_bytes(),
+            Stage::Scheduled(_) => std::mem::size_of::<Scheduled>(),
             Stage::PadeDelay(_) | Stage::LeadLag(_) | Stage::Velocity(_) | Stage::StateSpaceCoeff(_) => 0,
         }
     }

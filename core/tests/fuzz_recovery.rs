@@ -64,7 +64,7 @@ proptest! {
     /// output is ever non-finite, and once the tail runs every kind with a
     /// bound meets a fresh filter within it.
     #[test]
-    fn arbitrary_frames_then_normal_input(adv in proptest::collection::vec(proptest::collection::vec(special(), 4), 1..60), seed in 0u64..1000) {
+    fn arbitrary_frames_then_normal_input(adv in proptest::collection::vec(proptest::collection::vec(special(), 5), 1..60), seed in 0u64..1000) {
         let mut rng = engine::Rng(seed);
         for kind in kinds() {
             let mut f = Filter::from_json(&kind.design, 1).unwrap();
@@ -79,7 +79,7 @@ proptest! {
                 f.step(&fr[..ni], &mut o).unwrap();
                 prop_assert!(o[0].is_finite(), "{}: non-finite output {} on adversarial input", kind.label, o[0]);
             }
-            let mut x = [0.0; 4];
+            let mut x = [0.0; 5];
             let mut last_bad = None;
             for k in 0..bound + 50 {
                 tail.frame(k, ni, &mut x);
