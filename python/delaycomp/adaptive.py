@@ -17,6 +17,7 @@ __all__ = [
     "fd_least_squares",
     "fd_cost",
     "fd_responses",
+    "zoh_response",
     "FdLeastSquares",
     "DEFAULT_W_RAD_S",
 ]
@@ -175,13 +176,64 @@ class FdLeastSquares:
 
 
 def _model(sys, name):
+    """The model as a continuous SISO python-control StateSpace (None stays None)."""
     if sys is None:
         return None
-    if isinstance(sys, control.StateSpace):
-        return control.tf(sys)
-    if isinstance(sys, control.TransferFunction):
-        return sys
-    raise DesignError(f"{name} must be a python-control TransferFunction or StateSpace, got {type(sys).__name__}")
+    if not isinstance(sys, (control.StateSpace, control.TransferFunction)):
+        raise DesignError(f"{name} must be a python-control TransferFunction or StateSpace, got {type(sys).__name__}")
+    if sys.ninputs != 1 or sys.noutputs != 1 or sys.isdtime(strict=True):
+        raise DesignError(f"{name} must be a continuous-time SISO model")
+    return control.ss(sys)
+
+
+def _rate(sys):
+    """s * H(s) in state space: for y = Cx (D = 0), dy/dt = C A x + C B u.
+
+    A model with feed-through has an impulse in its rate and is refused.
+    """
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    if not np.allclose(D, 0):
+        raise DesignError("plant must be strictly proper (D = 0): the velocity of Eq. (4.4) has an impulse otherwise")
+    return control.ss(A, B, C @ A, C @ B)
+
+
+def zoh_response(sys, frame_s, z):
+    """Frequency response of the ZOH discretization of a continuous SISO model at points z.
+
+    ``Phi = e^{A T}``, ``Gamma = int_0^T e^{A s} ds B`` (one matrix exponential
+    of the augmented matrix, ``scipy.signal.cont2discrete(..., 'zoh')``), then
+    ``H(z) = C (z I - Phi)^{-1} Gamma + D`` by a linear solve at each z. Unlike
+    the polynomial ``num(z)/den(z)`` of ``control.sample_system`` on a transfer
+    function, this keeps its digits near z = 1 (issue 14, item 17: the
+    polynomial form was off by 6e-3 at 0.1 rad/s with T = 16 ms).
+
+    Parameters
+    ----------
+    sys : control.StateSpace or control.TransferFunction
+        Continuous SISO model.
+    frame_s : float
+        Sample time T.
+    z : array_like of complex
+        Evaluation points.
+
+    Returns
+    -------
+    ndarray of complex, the shape of ``z``.
+    """
+    import scipy.signal
+
+    ss = _model(sys, "sys")
+    frame_s = positive("frame_s", frame_s)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D))
+    z = np.asarray(z, dtype=complex)
+    if A.shape[0] == 0:
+        return np.full(z.shape, complex(D[0, 0]))
+    Phi, Gam, _, _, _ = scipy.signal.cont2discrete((A, B, C, D), frame_s, method="zoh")
+    n = Phi.shape[0]
+    zf = z.reshape(-1)
+    lhs = zf[:, None, None] * np.eye(n)[None] - Phi[None]
+    g = np.linalg.solve(lhs, np.broadcast_to(Gam.astype(complex), (zf.size, n, 1)))
+    return ((C[None] @ g)[:, 0, 0] + D[0, 0]).reshape(z.shape)
 
 
 def fd_responses(delay_s, frame_s, w_rad_s=None, plant=None, pilot=None):
@@ -189,7 +241,9 @@ def fd_responses(delay_s, frame_s, w_rad_s=None, plant=None, pilot=None):
 
     ``H_d(z) = Z{(1 - e^{-Ts})/s [s H_ac(s)] H_op(s) H_td(s)}`` (Eq. (4.4), the
     delayed velocity) and ``H_0(z) = Z{(1 - e^{-Ts})/s H_ac(s) H_op(s)}``
-    (Eq. (4.6), the undelayed displacement), both by python-control's ZOH.
+    (Eq. (4.6), the undelayed displacement), both ZOH-discretized in state
+    space and evaluated by :func:`zoh_response` (series connections of the
+    models' state-space realizations; no transfer-function polynomials).
 
     Parameters
     ----------
@@ -214,16 +268,15 @@ def fd_responses(delay_s, frame_s, w_rad_s=None, plant=None, pilot=None):
     w = np.asarray(DEFAULT_W_RAD_S if w_rad_s is None else w_rad_s, dtype=float).reshape(-1)
     if w.size == 0 or not np.all(np.isfinite(w)) or np.any(w <= 0) or np.any(w >= np.pi / frame_s):
         raise DesignError(f"w_rad_s must be finite frequencies in (0, pi/frame_s = {np.pi / frame_s:.4g}) rad/s")
-    hac = _model(plant, "plant") or aircraft_model()
-    hop = _model(pilot, "pilot") or pilot_model(delay="pade")
-    htd = pade_tf(delay_s, 2)
-    s = control.tf("s")
-    # s * H_ac: the differentiator cancels H_ac's integrator (minreal removes the pair).
-    vel = control.minreal(s * hac, verbose=False)
-    hd = control.sample_system(vel * hop * htd, frame_s, method="zoh")
-    h0 = control.sample_system(hac * hop, frame_s, method="zoh")
+    hac = _model(plant, "plant") or control.ss(aircraft_model())
+    hop = _model(pilot, "pilot") or control.ss(pilot_model(delay="pade"))
+    htd = control.ss(pade_tf(delay_s, 2))
+    # s * H_ac as the rate output C A x + C B u of H_ac's own realization: no
+    # pole-zero cancellation needed (H_ac's integrator becomes unobservable).
+    hd = control.series(htd, hop, _rate(hac))
+    h0 = control.series(hop, hac)
     z = np.exp(1j * w * frame_s)
-    return w, z, np.asarray(hd(z)).reshape(-1), np.asarray(h0(z)).reshape(-1)
+    return w, z, zoh_response(hd, frame_s, z), zoh_response(h0, frame_s, z)
 
 
 def _integrator(z, frame_s):

@@ -43,6 +43,7 @@ __all__ = [
     "StateSpaceCoefficients",
     "StateSpaceFull",
     "ChangeDetectingPredictor",
+    "ScheduledStateSpace",
 ]
 
 _KINDS = {}
@@ -826,3 +827,67 @@ class ChangeDetectingPredictor(Filter):
         """
         _, h = self.process(*signals, history=True, **named)
         return np.flatnonzero(h["alarm"]) * float(frame_s)
+
+
+# ---------------------------------------------------------------------------
+# Gain-scheduled state-space predictor (Appendix D's time-variant form as a table).
+
+
+@register_kind("state_space_scheduled")
+class ScheduledStateSpace(_StateSpaceBase):
+    """Five-coefficient predictor with c0..c4 and the integral weights tabulated
+    over a scheduling variable ``s`` and interpolated linearly per frame
+    (clamped outside the table); Eq. (D.6) with A(t), B(t) replaced by the
+    flight condition. Inputs ``y, dy, ddy, u, s``. At a breakpoint it equals
+    :class:`StateSpaceCoefficients` with that row exactly. Design:
+    :func:`delaycomp.scheduled.scheduled_predictor`; core: ``core/src/scheduled.rs``.
+
+    Parameters
+    ----------
+    schedule : sequence of float
+        2..32 strictly increasing breakpoints of ``s``.
+    c : (N, 5) array_like
+        Regressor weights of ``[y, dy, ddy, u, I]`` at each breakpoint.
+    frame_s : float
+        Frame time T in seconds (> 0).
+    integral_u_weight, integral_y_weight : float or sequence of N floats, optional
+        ``I`` integrates ``w_u(s) u + w_y(s) y`` (defaults 1 and 0).
+    integral_init : float, optional
+        I at the first sample (default 0).
+    channels : int, optional
+    **info
+        Extra keys kept in the design (e.g. ``schedule_variable``).
+    """
+
+    def __init__(self, schedule, c, frame_s, integral_u_weight=1.0, integral_y_weight=0.0, integral_init=0.0,
+                 channels=1, **info):
+        from . import _validate
+
+        sched = _validate.array1d("schedule", schedule)
+        n = sched.size
+        c = np.asarray(c, dtype=float)
+        if c.shape != (n, 5):
+            raise DesignError(f"c must have shape ({n}, 5) (one row c0..c4 per breakpoint), got {c.shape}")
+
+        def per_point(name, value):
+            v = _validate.array1d(name, np.full(n, float(value)) if np.ndim(value) == 0 else value, length=n)
+            return [float(x) for x in v]
+
+        design = {
+            "schedule": sched.tolist(),
+            "c": c.tolist(),
+            **self._integral_keys(frame_s, 0.0, 0.0, integral_init),
+            "integral_u_weight": per_point("integral_u_weight", integral_u_weight),
+            "integral_y_weight": per_point("integral_y_weight", integral_y_weight),
+        }
+        super().__init__({**info, **design}, channels)
+
+    @property
+    def schedule(self):
+        """The breakpoints of the scheduling variable."""
+        return np.array(self._design["schedule"])
+
+    @property
+    def c(self):
+        """The table of coefficients, one row c0..c4 per breakpoint."""
+        return np.array(self._design["c"])

@@ -22,6 +22,11 @@ forms:
       PNG and SVG into DIR: leadlag = Figs. 3.4-3.5, mcfarland = Figs.
       3.6-3.7, sobiski = Figs. 3.13-3.14, all = Fig. 3.15, fdls = Figs.
       4.3-4.4. One figure per delay.
+  delaycomp loop compare --compensator delay|systems [--delay 0,0.2,0.4] -o DIR
+      The uncompensated loop: delay = Figs. 2.4-2.5 (System I, default 0, 0.2,
+      0.4 s), systems = Fig. 2.6 (Systems I and II, default 0, 0.15, 0.3 s).
+      One figure with every delay; prints each delay's phase and gain margins
+      (python-control stability_margins) and step metrics.
   In --json output, null stands for an infinite or undefined value (e.g. the
   tracking error of an unstable loop).
 """
@@ -35,7 +40,11 @@ _KEYS = [
     "max_tolerable_delay_s",
 ]
 
-_DEFAULT_DELAYS = {"leadlag": [0.2, 0.4, 0.8], "sobiski": [0.2, 0.4, 0.8], "mcfarland": [0.2], "all": [0.2], "fdls": [0.2]}
+_DEFAULT_DELAYS = {"leadlag": [0.2, 0.4, 0.8], "sobiski": [0.2, 0.4, 0.8], "mcfarland": [0.2], "all": [0.2], "fdls": [0.2],
+                   "delay": [0.0, 0.2, 0.4], "systems": [0.0, 0.15, 0.3]}
+
+#: Added delays of the margins table of `delaycomp loop` (Figs. 2.4-2.5).
+_MARGIN_DELAYS_S = (0.0, 0.2, 0.4)
 
 
 def _finite(obj):
@@ -69,7 +78,7 @@ def register(sub):
     p.add_argument("action", nargs="?", choices=["compare"], help="'compare': write comparison figures")
     p.add_argument("--system-ii", action="store_true", help="System II of Table 2.1 (w_n = 1.95 rad/s)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.add_argument("--compensator", choices=["leadlag", "mcfarland", "sobiski", "all", "fdls"],
+    p.add_argument("--compensator", choices=["leadlag", "mcfarland", "sobiski", "all", "fdls", "delay", "systems"],
                    help="compare: which comparison")
     p.add_argument("--delay", type=float_list, metavar="S[,S...]",
                    help="compare: added delays in seconds (default 0.2,0.4,0.8 for leadlag/sobiski, else 0.2)")
@@ -94,6 +103,9 @@ def _table(args):
     exact = table21(system, "exact")
     pade = table21(system, "pade", 2)
     report = REPORT_TABLE_2_1[system]
+    from ..delayeffect import delay_margins
+
+    margins = [delay_margins(d, system) for d in _MARGIN_DELAYS_S]
     if args.json:
         doc = {k: exact[k] for k in _KEYS}
         doc["max_tolerable_delay_method"] = "phase margin / crossover frequency (Eq. 2.12), delays exact"
@@ -106,6 +118,7 @@ def _table(args):
         doc["pade2"] = {k: pade[k] for k in _KEYS + ["max_tolerable_delay_direct_s", "gain_margin_db"]}
         doc["pade2"]["max_tolerable_delay_method"] = pade["max_tolerable_delay_method"]
         doc["report"] = {k: report[k] for k in _KEYS}
+        doc["margins_by_delay"] = [m.to_dict() for m in margins]
         print_json(_finite(doc))
         return 0
     print(f"System {system}: pilot Eq. (2.10), aircraft Eq. (2.11), w_n = {report['natural_frequency_rad_s']} rad/s, "
@@ -117,6 +130,50 @@ def _table(args):
         print(f"{k:38s} {exact[k]:10.4f} {pade[k]:10.4f} {r}")
     print("max tolerable delay = PM/w_c; direct = added delay at which the closed loop loses stability.")
     print("The printed model does not reproduce the report's crossover and margin (see docs/loop.md).")
+    print()
+    for line in _margin_lines(margins):
+        print(line)
+    return 0
+
+
+def _margin_lines(margins):
+    """The margins-by-delay table of `delaycomp loop` as lines of text."""
+    lines = ["Margins with added delay (python-control stability_margins on the exact frequency response):",
+             f"{'added delay (ms)':>16s} {'w_c (rad/s)':>12s} {'PM (deg)':>9s} {'w_180 (rad/s)':>14s} {'GM (dB)':>8s} {'stable':>7s}"]
+    for m in margins:
+        lines.append(f"{m.delay_s * 1e3:16.0f} {m.crossover_rad_s:12.4f} {m.phase_margin_deg:9.2f} "
+                     f"{m.phase_crossover_rad_s:14.4f} {m.gain_margin_db:8.2f} {'yes' if m.stable else 'NO':>7s}")
+    return lines
+
+
+def _compare_delays(args, delays):
+    """Figs. 2.4-2.5 (``delay``) or 2.6 (``systems``): one figure with every delay."""
+    for d in delays:
+        if not (d >= 0 and math.isfinite(d)):
+            raise UsageError(f"--delay values must be >= 0, got {d!r}")
+    if args.system_ii:
+        raise UsageError("--system-ii applies to the table form only")
+    out = Path(args.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from ..delayeffect import delay_comparison, systems_comparison
+
+    comp = delay_comparison(delays) if args.compensator == "delay" else systems_comparison(delays)
+    fig = comp.plot()
+    files = []
+    for ext in ("png", "svg"):
+        path = out / f"{comp.name}.{ext}"
+        fig.savefig(path, dpi=110)
+        files.append(str(path))
+    if args.json:
+        print_json(_finite({"compensator": args.compensator, "comparisons": [{**comp.to_dict(), "files": files}],
+                            "skipped": [], "files": files}))
+    else:
+        print(files[0])
+        for note in comp.notes:
+            print(f"  {note}")
     return 0
 
 
@@ -138,6 +195,8 @@ def _compare(args):
     if args.system_ii:
         raise UsageError("--system-ii applies to the table form only")
     delays = args.delay or _DEFAULT_DELAYS[args.compensator]
+    if args.compensator in ("delay", "systems"):
+        return _compare_delays(args, delays)
     for d in delays:
         if not (d > 0 and math.isfinite(d)):
             raise UsageError(f"--delay values must be > 0, got {d!r}")
@@ -180,4 +239,10 @@ def _compare(args):
         for r in results:
             errs = ", ".join(f"{k}: {v:.4f}" for k, v in r["tracking_rms"].items())
             print(f"{r['files'][0]}  (RMS step error vs undelayed: {errs})")
+            for c in r["curves"]:
+                a = c["analysis"]
+                if a is not None:
+                    print(f"  {c['label']}: PM {a['phase_margin_deg']:.1f} deg at {a['crossover_rad_s']:.3f} rad/s, "
+                          f"GM {a['gain_margin_db']:.2f} dB at {a['phase_crossover_rad_s']:.3f} rad/s"
+                          f"{'' if c['stable'] else ' (unstable)'}")
     return 0 if written else 1
