@@ -1,19 +1,20 @@
 #!/usr/bin/env python
 """Gain-scheduled against fixed state-space prediction in a JSBSim approach (speed and flap changes).
 
-Issue 14 item 21. The aircraft (default the c172p) is trimmed and linearised
+Issue 14 item 21. The aircraft (default the 737) is trimmed and linearised
 (``JSBSimAircraft.linear_model('roll', 4)``: ``fcs/aileron-cmd-norm -> attitude/phi-rad``,
 4th order) at the conditions of an approach profile (speed decreasing, flaps going
 down); :func:`delaycomp.scheduled.scheduled_predictor` tabulates the reference-model
 predictor over the dynamic pressure ``aero/qbar-psf`` of those trims. Then one run
 flies the approach: speed held by pitch (elevator) on a decreasing target, flaps
-extended at the profile's speeds, throttle at its trim; the roll axis tracks a
+extended at the profile's speeds, throttle reduced from its trim to 40 % of it; the roll axis tracks a
 random multi-sine bank command through a proportional-derivative roll controller.
 Every frame records ``phi``, its Euler rate and acceleration (as the simulation does),
 the aileron command (relative to trim) and qbar.
 
 Both predictors run over the record through the Rust core, causally, frame by frame:
-* ``fixed``: ``state_space_coeff`` designed at the first (cruise) condition;
+* ``fixed``: ``state_space_coeff`` designed at one condition (``--fixed-condition``,
+  default the first);
 * ``scheduled``: ``state_space_scheduled`` with qbar as its fifth input.
 The predicted ``phi(k + n)`` (n = t_d / T) is compared with the recorded future:
 RMSE and the error index E of Eq. (5.1) (``sum (y_p(k) - y(k+n))^2``), over the whole
@@ -21,7 +22,7 @@ approach and per flap segment, beside the uncompensated error (``y(k)`` for
 ``y(k+n)``). The control u fed to both is the command applied since the last frame,
 as in the simulation loop (``delaycomp.sim.loop``).
 
-Usage: ``.venv/bin/python scripts/scheduled_approach.py [--aircraft c172p] [--delay-ms 200]
+Usage: ``.venv/bin/python scripts/scheduled_approach.py [--aircraft 737] [--delay-ms 200]
 [--duration-s 300] [--seed 1] [--json] [--plot docs/figures/scheduled/approach.png]``
 (about a minute). Results: docs/scheduled.md.
 """
@@ -92,6 +93,9 @@ def fly(name, profile, altitude_ft, frame_s, duration_s, seed):
                         track_lateral=False).start()
     fdm = ac.fdm
     theta0 = ac.trim["theta_rad"]
+    engines = [p for p in ("fcs/throttle-cmd-norm[0]", "fcs/throttle-cmd-norm[1]") if fdm.get_property_manager().hasNode(p)]
+    thr0 = [float(fdm[p]) for p in engines]
+    v0, v1 = profile[0][0], profile[-1][0]
     qbar, vc, flaps, h, u_roll = (np.empty(n) for _ in range(5))
     flap_now = flaps0
     theta_i = 0.0
@@ -103,6 +107,9 @@ def fly(name, profile, altitude_ft, frame_s, duration_s, seed):
             fdm["fcs/flap-cmd-norm"] = want
             flap_now = want
         flaps[k] = flap_now
+        # Power back to 40 % of its trim as the target speed falls: the aircraft descends.
+        for p, t0 in zip(engines, thr0):
+            fdm[p] = t0 * (1.0 - 0.6 * (v0 - v_ref[k]) / (v0 - v1))
         # Speed by pitch: too fast -> nose up (0.6 deg per kt, limited), PI on theta.
         theta_cmd = theta0 + math.radians(float(np.clip(0.6 * (vc[k] - v_ref[k]), -8.0, 12.0)))
         e_th = theta_cmd - theta
@@ -125,13 +132,15 @@ def errors(y_p, y, n, start):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--aircraft", default="c172p", choices=sorted(PROFILES))
+    ap.add_argument("--aircraft", default="737", choices=sorted(PROFILES))
     ap.add_argument("--delay-ms", type=float, default=200.0)
     ap.add_argument("--duration-s", type=float, default=300.0)
     ap.add_argument("--frame-s", type=float, default=1 / 60)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--integral-leak-s", type=float, default=None,
                     help="leak both predictors' integrals with this time constant (default none)")
+    ap.add_argument("--fixed-condition", type=int, default=0,
+                    help="index of the profile condition the fixed predictor is designed at (default 0, the first)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--plot", type=Path, default=None, help="write a figure (PNG) of the run and the errors")
     args = ap.parse_args(argv)
@@ -147,7 +156,10 @@ def main(argv=None):
     n = int(round(td / T))
     points = design_points(args.aircraft, profile, alt, T)
     sched = scheduled_predictor([(p[1], p[2]) for p in points], [p[0] for p in points], td, T, "aero/qbar-psf")
-    fixed_design = reference_model_predictor((points[0][1], points[0][2]), td, T).design("coeff")
+    if not 0 <= args.fixed_condition < len(points):
+        ap.error(f"--fixed-condition must be in 0..{len(points) - 1}")
+    fp = points[args.fixed_condition]
+    fixed_design = reference_model_predictor((fp[1], fp[2]), td, T).design("coeff")
     if args.integral_leak_s:
         fixed_design["integral_leak_s"] = args.integral_leak_s
     fixed = filters.StateSpaceCoefficients._from_design(fixed_design)
@@ -166,6 +178,7 @@ def main(argv=None):
         "duration_s": args.duration_s,
         "seed": args.seed,
         "integral_leak_s": args.integral_leak_s,
+        "fixed_condition": fp[3],
         "conditions": [p[3] for p in points],
         "qbar_range_psf": [float(run["qbar"].min()), float(run["qbar"].max())],
         "airspeed_range_kts": [float(run["vc"].min()), float(run["vc"].max())],
@@ -205,6 +218,9 @@ def main(argv=None):
     print(f"run: airspeed {results['airspeed_range_kts'][0]:.1f}-{results['airspeed_range_kts'][1]:.1f} kt, "
           f"qbar {results['qbar_range_psf'][0]:.1f}-{results['qbar_range_psf'][1]:.1f} psf, "
           f"altitude {results['altitude_range_ft'][0]:.0f}-{results['altitude_range_ft'][1]:.0f} ft")
+    fc = results["fixed_condition"]
+    print(f"fixed predictor designed at {fc['speed_kts']:g} kt, flaps {fc['flaps']:.2f} (qbar {fc['qbar_psf']:.1f} psf); "
+          "scheduled over qbar, clamped outside the table")
     w = results["whole"]
     print(f"{'segment':28s} {'none RMSE':>10s} {'fixed RMSE':>11s} {'sched RMSE':>11s} {'fixed E':>10s} {'sched E':>10s}")
     print(f"{'whole approach':28s} {w['none']['rmse_rad']:10.3e} {w['fixed']['rmse_rad']:11.3e} "
@@ -243,7 +259,8 @@ def _plot(path, run, yp_fixed, yp_sched, n, results):
     es = np.full(t.size, np.nan)
     ef[n:] = yp_fixed[:-n] - y[n:]
     es[n:] = yp_sched[:-n] - y[n:]
-    ax[2].plot(t, np.degrees(ef), lw=0.8, label="fixed (cruise design)")
+    fc = results["fixed_condition"]
+    ax[2].plot(t, np.degrees(ef), lw=0.8, label=f"fixed (designed at {fc['speed_kts']:g} kt, flaps {fc['flaps']:.2f})")
     ax[2].plot(t, np.degrees(es), lw=0.8, label="scheduled (qbar)")
     ax[2].set_ylabel("prediction error (deg)")
     ax[2].set_xlabel("time (s)")

@@ -187,8 +187,10 @@ def _step_note(label, c):
     if not c.stable:
         return f"{label}: unstable"
     s = step_metrics(c.t_s, c.y)
+    settle = (f"settles (5 %) at {s.settling_time_s:.2f} s" if math.isfinite(s.settling_time_s)
+              else f"not settled (5 %) within {c.t_s[-1]:g} s")
     return (f"{label}: overshoot {s.overshoot_pct:.1f} %, rise {s.rise_time_s:.2f} s, "
-            f"peak at {s.peak_time_s:.2f} s, settles (5 %) at {s.settling_time_s:.2f} s")
+            f"peak at {s.peak_time_s:.2f} s, {settle}")
 
 
 def delay_comparison(delays_s=(0.0, 0.2, 0.4), system="I"):
