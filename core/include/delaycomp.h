@@ -125,7 +125,8 @@ dc_status dc_filter_to_json(const dc_filter *f, char *buf, size_t len, size_t *n
 /**
  * The current coefficients of channel `channel` (0-based): for kind
  * "adaptive" theta after the last frame (theta[i] multiplies v(k-i), seconds),
- * for "mcfarland"/"extrapolator" b, for "state_space_coeff" c0..c4; no values
+ * for "mcfarland"/"extrapolator" b, for "state_space_coeff" c0..c4 (for
+ * "state_space_scheduled" those interpolated at the last frame); no values
  * for other kinds. *needed (when not NULL) receives the number of values; with
  * a NULL or too small out the call returns DC_BUFFER_TOO_SMALL and writes
  * nothing (with 0 values it returns DC_OK). A channel out of range gives

@@ -369,7 +369,8 @@ unsafe fn write_values(vals: &[f64], out: *mut f64, len: usize, needed: *mut usi
 
 /// The current coefficients of channel `channel` (0-based): theta of an
 /// `adaptive` filter after the last frame (`theta[i]` multiplies v(k-i), in
-/// seconds), b of `mcfarland`/`extrapolator`, c0..c4 of `state_space_coeff`;
+/// seconds), b of `mcfarland`/`extrapolator`, c0..c4 of `state_space_coeff`
+/// (of `state_space_scheduled`: those interpolated at the last frame);
 /// none (0 values) for other kinds. `*needed` (if not NULL) receives the
 /// number of values; with a NULL or too small `out` the call returns
 /// `BufferTooSmall` and writes nothing. A channel out of range gives
