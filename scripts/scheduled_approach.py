@@ -2,9 +2,9 @@
 """Gain-scheduled against fixed state-space prediction in a JSBSim approach (speed and flap changes).
 
 Issue 14 item 21. The aircraft (default the 737) is trimmed and linearised
-(``JSBSimAircraft.linear_model('roll', 4)``: ``fcs/aileron-cmd-norm -> attitude/phi-rad``,
-4th order) at the conditions of an approach profile (speed decreasing, flaps going
-down); :func:`delaycomp.scheduled.scheduled_predictor` tabulates the reference-model
+(:func:`delaycomp.sim.scheduling.linearized_conditions`: ``JSBSimAircraft.linear_model('roll', 4)``,
+``fcs/aileron-cmd-norm -> attitude/phi-rad``, 4th order) at the conditions of an approach
+profile (speed decreasing, flaps going down); :func:`delaycomp.scheduled.scheduled_predictor` tabulates the reference-model
 predictor over the dynamic pressure ``aero/qbar-psf`` of those trims. Then one run
 flies the approach: speed held by pitch (elevator) on a decreasing target, flaps
 extended at the profile's speeds, throttle reduced from its trim to 40 % of it; the roll axis tracks a
@@ -43,19 +43,6 @@ PROFILES = {
     "737": [(220.0, 0.0), (190.0, 0.125), (170.0, 0.25), (150.0, 0.5), (140.0, 1.0)],
 }
 ALTITUDE_FT = {"c172p": 4000.0, "737": 4000.0}
-
-
-def design_points(name, profile, altitude_ft, frame_s):
-    """Trim and linearise at each condition: list of (qbar_psf, num, den, trim dict)."""
-    from delaycomp.sim.aircraft import JSBSimAircraft
-
-    out = []
-    for speed, flaps in profile:
-        ac = JSBSimAircraft(name, frame_s=frame_s, altitude_ft=altitude_ft, speed_kts=speed, flaps=flaps).start()
-        qbar = float(ac.fdm["aero/qbar-psf"])
-        num, den = ac.linear_model("roll", order=4)
-        out.append((qbar, num, den, {"speed_kts": speed, "flaps": flaps, "qbar_psf": qbar}))
-    return out
 
 
 def bank_command(t, rng):
@@ -145,7 +132,7 @@ def main(argv=None):
     ap.add_argument("--plot", type=Path, default=None, help="write a figure (PNG) of the run and the errors")
     args = ap.parse_args(argv)
 
-    from delaycomp.scheduled import scheduled_predictor
+    from delaycomp.sim.scheduling import linearized_conditions, scheduled_design
     from delaycomp.statespace import reference_model_predictor
     from delaycomp import filters
 
@@ -154,8 +141,10 @@ def main(argv=None):
     T = args.frame_s
     td = args.delay_ms / 1e3
     n = int(round(td / T))
-    points = design_points(args.aircraft, profile, alt, T)
-    sched = scheduled_predictor([(p[1], p[2]) for p in points], [p[0] for p in points], td, T, "aero/qbar-psf")
+    conds = linearized_conditions(args.aircraft, profile, alt, "roll", 4, "aero/qbar-psf", T)
+    points = [(c.schedule_value, c.num, c.den, {"speed_kts": c.speed_kts, "flaps": c.flaps, "qbar_psf": c.schedule_value})
+              for c in conds]
+    sched = scheduled_design(conds, td, T, "aero/qbar-psf")
     if not 0 <= args.fixed_condition < len(points):
         ap.error(f"--fixed-condition must be in 0..{len(points) - 1}")
     fp = points[args.fixed_condition]

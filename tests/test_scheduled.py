@@ -116,3 +116,29 @@ def test_design_and_wrapper_validate():
     g = filters.load_filter(f.to_json())
     assert type(g) is filters.ScheduledStateSpace and g.design["schedule_variable"] == "vc-kts"
     np.testing.assert_array_equal(g.schedule, [1.0, 2.0])
+
+
+def test_doctests():
+    import doctest
+
+    import delaycomp.scheduled as S
+
+    assert doctest.testmod(S).failed == 0
+
+
+def test_jsbsim_conditions_give_a_schedule_over_qbar():
+    pytest.importorskip("jsbsim")
+    from delaycomp.sim.scheduling import linearized_conditions, scheduled_design
+
+    conds = linearized_conditions("737", [(220.0, 0.0), (150.0, 0.5)], 4000.0)
+    q = [c.schedule_value for c in conds]
+    # qbar = 1/2 rho V^2: slower means lower, by roughly (150/220)^2 (calibrated airspeeds)
+    assert q[1] / q[0] == pytest.approx((150 / 220) ** 2, rel=0.05)
+    assert all(len(c.den) == 5 and c.den[0] == pytest.approx(1.0) for c in conds)
+    p = scheduled_design(conds, 0.2)
+    np.testing.assert_array_equal(p.schedule, sorted(q))
+    assert p.design()["schedule_variable"] == "aero/qbar-psf"
+    # the rows differ: the roll mode is slower at 150 kt
+    assert not np.allclose(p.c[0], p.c[1], rtol=1e-3)
+    with pytest.raises(DesignError, match="conditions"):
+        linearized_conditions("737", [(220.0, 0.0)], 4000.0)
