@@ -189,7 +189,7 @@ def _progress():
 
 def _compare(args):
     if not args.compensator:
-        raise UsageError("compare needs --compensator leadlag|mcfarland|sobiski|all|fdls")
+        raise UsageError("compare needs --compensator leadlag|mcfarland|sobiski|all|fdls|delay|systems")
     if not args.output_dir:
         raise UsageError("compare needs -o DIR")
     if args.system_ii:
