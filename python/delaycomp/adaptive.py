@@ -252,7 +252,8 @@ def fd_responses(delay_s, frame_s, w_rad_s=None, plant=None, pilot=None):
     w_rad_s : array_like, optional
         Frequencies (default :data:`DEFAULT_W_RAD_S`), below Nyquist.
     plant : control.TransferFunction or StateSpace, optional
-        H_ac; default Eq. (2.11) (:func:`delaycomp.loop.aircraft_model`).
+        H_ac, strictly proper (its rate s H_ac must have no impulse); default
+        Eq. (2.11) (:func:`delaycomp.loop.aircraft_model`).
     pilot : control.TransferFunction or StateSpace, optional
         H_op; default Eq. (2.10) with its 0.3 s delay as a 2nd-order Pade
         (:func:`delaycomp.loop.pilot_model` with ``delay='pade'``).
