@@ -232,12 +232,14 @@ def _dtype():
     return np.dtype(parts)
 
 
-def read_record(path):
+def read_record(path, limits=None):
     """Read a ``delaycomp bridge --record`` file.
 
     Parameters
     ----------
     path : str or os.PathLike
+    limits : ReadLimits or dict, optional
+        The largest file read (:class:`delaycomp.readlimits.ReadLimits`).
 
     Returns
     -------
@@ -246,16 +248,14 @@ def read_record(path):
     Raises
     ------
     DataError
-        Not a record file, a damaged header, or a cut last record (named by
+        Not a regular file, not a record file, a damaged header, or a cut last record (named by
         its byte offset; the complete records before it are kept only if the
         cut is at the very end, which is what an interrupted bridge leaves).
     """
+    from .readlimits import read_regular_file
+
     p = os.fspath(path)
-    try:
-        with open(p, "rb") as fh:
-            raw = fh.read()
-    except FileNotFoundError:
-        raise DataError(f"{p}: no such file") from None
+    raw = read_regular_file(p, limits)  # a FIFO or device is refused, the size bounded
     if raw[:8] != RECORD_MAGIC:
         raise DataError(f"{p}: byte 0: not a delaycomp bridge record (no {RECORD_MAGIC!r} magic)")
     if len(raw) < 12:
@@ -290,7 +290,7 @@ def read_record(path):
                      status=rec["status"].astype(int), meta=meta)
 
 
-def read_run(path, axis="roll", tol=None, **_):
+def read_run(path, axis="roll", tol=None, limits=None, **_):
     """A recorded bridge stream as a :class:`delaycomp.runs.Run` of one axis.
 
     ``y`` is the Euler angle (``phi``, ``theta`` or ``psi``; heading unwrapped),
@@ -308,6 +308,8 @@ def read_run(path, axis="roll", tol=None, **_):
     axis : {'roll', 'pitch', 'yaw'}
     tol : float, optional
         Uniform-time tolerance passed to :class:`~delaycomp.runs.Run`.
+    limits : ReadLimits or dict, optional
+        What the reader may allocate (:class:`delaycomp.readlimits.ReadLimits`).
 
     Returns
     -------
@@ -316,8 +318,8 @@ def read_run(path, axis="roll", tol=None, **_):
     from .runs import DEFAULT_UNIFORM_TOLERANCE, Run
 
     if axis not in AXES:
-        raise DataError(f"axis must be one of {', '.join(AXES)} for format fgnetfdm-record, got {axis!r}")
-    rec = read_record(path)
+        raise DataError(f"{os.fspath(path)}: axis must be one of {', '.join(AXES)} for format fgnetfdm-record, got {axis!r}")
+    rec = read_record(path, limits)
     p = os.fspath(path)
     if rec.n < 2:
         raise DataError(f"{p}: {rec.n} packet(s) recorded; a run needs at least 2")
@@ -348,4 +350,4 @@ def read_run(path, axis="roll", tol=None, **_):
     meta = {"format": "fgnetfdm-record", "source": p, "axis": axis, "time": how,
             "columns": {"y": ang, "dy": rate}, "units": {"y": "rad", "dy": "rad/s"}, "bridge": rec.meta}
     return Run(t, y, dy, ddy, None, meta=meta,
-               uniform_tolerance=DEFAULT_UNIFORM_TOLERANCE if tol is None else tol, _warn_level=5)
+               uniform_tolerance=DEFAULT_UNIFORM_TOLERANCE if tol is None else tol, limits=limits, _warn_level=5)

@@ -3,8 +3,6 @@ pitch or yaw (unwrapped), their streams interpolated onto one uniform grid; and 
 quaternion and Euler-angle kinematics they need. Called through
 :func:`delaycomp.readers.read_run` (formats ``ulog`` and ``dataflash``)."""
 
-import contextlib
-import io
 import math
 import os
 import warnings
@@ -12,10 +10,12 @@ import warnings
 import numpy as np
 
 from .errors import DataError
-from .runs import DEFAULT_UNIFORM_TOLERANCE, Run
+from .readlimits import as_limits, check_gaps, check_grid, check_regular_file, quiet_library, read_regular_file
+from .runs import DEFAULT_UNIFORM_TOLERANCE, Run, _frame_value
 from .tables import causal_derivative
 
-__all__ = ["AXES", "euler_from_quaternion", "body_to_euler_rates", "euler_yaw_rate", "read_ulog", "read_dataflash"]
+__all__ = ["AXES", "euler_from_quaternion", "body_to_euler_rates", "euler_yaw_rate", "read_ulog", "read_dataflash",
+           "scan_dataflash"]
 
 #: Axes of the flight-log readers (and of JSBSim's); yaw is unwrapped.
 AXES = ("roll", "pitch", "yaw")
@@ -57,13 +57,30 @@ def _euler_accels(phi, theta, dphi, dtheta, q, r, dp, dq, dr):
     return ddphi, ddtheta
 
 
-def _common_grid(path, t_list, frame_s, what):
+def _common_grid(path, t_list, frame_s, what, limits=None):
+    """The uniform grid where the streams ``t_list`` overlap; its length is checked
+    against ``limits`` (per sample of the first stream, the attitude) before it is made."""
     t0 = max(t[0] for t in t_list)
     t1 = min(t[-1] for t in t_list)
     if not t1 > t0:
         raise DataError(f"{path}: the {what} streams do not overlap in time")
-    n = int(math.floor((t1 - t0) / frame_s + 1e-9)) + 1
+    n = check_grid(path, t0, t1, frame_s, t_list[0].size, limits, what=f"the {what} streams")
     return t0 + frame_s * np.arange(n)
+
+
+def _log_frame(path, frame_s, t_att, what, limits):
+    """The grid's frame: ``frame_s`` validated, else the attitude's median interval;
+    an attitude gap longer than ``limits.max_gap_frames`` frames is refused."""
+    if t_att.size < 2:
+        raise DataError(f"{path}: fewer than 2 {what} samples with increasing time stamps")
+    if frame_s is None:
+        frame_s = float(np.median(np.diff(t_att)))
+        if not (math.isfinite(frame_s) and frame_s > 0):
+            raise DataError(f"{path}: the {what} time stamps give no frame (median interval {frame_s!r})")
+    else:
+        frame_s = _frame_value(frame_s, path)
+    check_gaps(path, t_att, frame_s, limits, lines=None)
+    return frame_s
 
 
 def _strict(t, *vals):
@@ -75,20 +92,19 @@ def _strict(t, *vals):
 _ULOG_TYPES = frozenset(b"BFIMPQARDLCSO")
 
 
-def _check_log(path, axis):
-    """Path string and size of a flight log to read for ``axis``, or a DataError."""
+def _check_log(path, axis, limits=None):
+    """Path string and size of a flight log to read for ``axis``, or a DataError
+    (a directory, FIFO or device is refused before any library opens it)."""
     path_s = os.fspath(path)
     if axis not in AXES:
         raise DataError(f"{path_s}: axis must be one of {', '.join(AXES)}, got {axis!r}")
-    if not os.path.exists(path_s):
-        raise DataError(f"{path_s}: no such file")
-    size = os.path.getsize(path_s)
+    path_s, size = check_regular_file(path_s, limits)
     if size == 0:
         raise DataError(f"{path_s}: empty file (0 bytes)")
     return path_s, size
 
 
-def _resampled_run(path_s, fmt, what, names, streams, grid, frame_s, axis, src, signals, tol):
+def _resampled_run(path_s, fmt, what, names, streams, grid, frame_s, axis, src, signals, tol, limits=None):
     """The Run of a flight log's streams interpolated onto ``grid``, with the warning that says so.
 
     ``names`` label ``streams`` (their time stamps) in the warning and in
@@ -109,18 +125,18 @@ def _resampled_run(path_s, fmt, what, names, streams, grid, frame_s, axis, src, 
         "units": {"y": "rad", "dy": "rad/s", "ddy": "rad/s^2", "u": "norm"},
         "resampled": {"frame_s": frame_s, "method": "linear", "streams": rates},
     }
-    return Run(grid, *signals, frame_s=frame_s, meta=meta, uniform_tolerance=tol, _warn_level=6)
+    return Run(grid, *signals, frame_s=frame_s, meta=meta, uniform_tolerance=tol, limits=limits, _warn_level=6)
 
 
-def _scan_ulog(path, size):
+def _scan_ulog(path, size, limits=None):
     """Walk the ULog message stream (16-byte header, then messages of
     ``uint16 size, uint8 type, payload``). Returns None if every message is
     well-formed, else ``(offset, reason, at_end)``; ``at_end`` marks a last
     message cut short (a log whose recording stopped)."""
     import struct
 
-    with open(path, "rb") as fh:
-        data = fh.read()
+    data = read_regular_file(path, limits)
+    size = len(data)
     off = 16
     if size < 16:
         return (size, "file shorter than the 16-byte ULog header", False)
@@ -137,7 +153,7 @@ def _scan_ulog(path, size):
     return None
 
 
-def _read_ulog(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, strict=False, **_):
+def _read_ulog(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, strict=False, limits=None, **_):
     """PX4 ULog through pyulog.
 
     y: roll, pitch or yaw (unwrapped) from the ``vehicle_attitude`` quaternion; y':
@@ -152,16 +168,19 @@ def _read_ulog(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, s
 
     The message stream is checked first: an invalid message raises
     :class:`DataError` with its byte offset; a last message cut short (the
-    recording stopped) only warns unless ``strict``.
+    recording stopped) only warns unless ``strict``. The grid is bounded by
+    ``limits`` (:class:`delaycomp.readlimits.ReadLimits`) before it is made: an
+    attitude gap longer than ``max_gap_frames``, or time stamps in bursts that
+    make the median interval tiny, raise a DataError.
     """
     from pyulog import ULog
 
-    path_s, size = _check_log(path, axis)
-    with open(path_s, "rb") as fh:
-        head = fh.read(16)
+    limits = as_limits(limits)
+    path_s, size = _check_log(path, axis, limits)
+    head = read_regular_file(path_s, limits, max_bytes=16)
     if head[:7] != b"ULog\x01\x12\x35":
         raise DataError(f"{path_s}: byte offset 0: not a ULog file (bad magic {head[:7]!r})")
-    bad = _scan_ulog(path_s, size)
+    bad = _scan_ulog(path_s, size, limits)
     if bad is not None:
         off, why, at_end = bad
         if not at_end or strict:
@@ -170,7 +189,7 @@ def _read_ulog(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, s
     topics = ["vehicle_attitude", "vehicle_angular_velocity", "vehicle_angular_acceleration",
               "sensor_combined", "manual_control_setpoint", "actuator_controls_0"]
     try:
-        with warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()):
+        with warnings.catch_warnings(), quiet_library():
             warnings.simplefilter("ignore")
             ulog = ULog(path_s, topics)
     except Exception as e:
@@ -230,9 +249,8 @@ def _read_ulog(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, s
             man = _strict(ac["timestamp"].astype(float) * 1e-6, ac[key])
             streams.append(man[0])
             src["u"] = f"actuator_controls_0 {key} (no manual_control_setpoint)"
-    if frame_s is None:
-        frame_s = float(np.median(np.diff(ta)))
-    grid = _common_grid(path_s, streams, frame_s, "ULog")
+    frame_s = _log_frame(path_s, frame_s, ta, "vehicle_attitude", limits)
+    grid = _common_grid(path_s, streams, frame_s, "ULog", limits)
     gi = lambda tt, v: np.interp(grid, tt, v)  # noqa: E731
     phi_g = gi(ta, np.unwrap(phi))
     theta_g = gi(ta, theta)
@@ -258,10 +276,66 @@ def _read_ulog(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, s
         y, dy, ddy = (phi_g, dphi, ddphi) if axis == "roll" else (theta_g, dtheta, ddtheta)
     u = gi(man[0], man[1]) if man is not None else None
     return _resampled_run(path_s, "ulog", "ULog", ("attitude", "rates", "accel/stick", "stick"), streams,
-                          grid, frame_s, axis, src, (y, dy, ddy, u), tol)
+                          grid, frame_s, axis, src, (y, dy, ddy, u), tol, limits)
 
 
-def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, **_):
+#: Bytes at the end of a dataflash log that may be garbage without being corrupt
+#: (pymavlink's own allowance: block-based logs pad their last page).
+_DF_TAIL_BYTES = 528
+
+#: Fields read from each dataflash message type.
+_DF_FIELDS = {"ATT": ("Roll", "Pitch", "Yaw"), "IMU": ("GyrX", "GyrY", "GyrZ"), "RATE": ("R", "P", "Y"),
+              "RCIN": ("C1", "C2", "C4")}
+
+
+def scan_dataflash(data):
+    """Walk the messages of an ArduPilot dataflash log and count the corrupt bytes.
+
+    A message is ``0xA3 0x95 type`` and a body; its length comes from the ``FMT``
+    message (type 0x80, 89 bytes) that defines the type. Bytes that do not start a
+    message of a defined type are corrupt: they are skipped to the next ``0xA3 0x95``
+    (as pymavlink does), and each run of them is one corrupt stretch. A last message
+    cut short, and garbage in the last 528 bytes (pymavlink's allowance for a padded
+    last block), are not counted.
+
+    Parameters
+    ----------
+    data : bytes
+        The log.
+
+    Returns
+    -------
+    dict
+        ``messages`` (well-formed), ``stretches`` and ``corrupt_bytes`` (skipped),
+        ``first_offset`` (of the first stretch, or None).
+    """
+    lengths = {0x80: 89}
+    n = len(data)
+    off = msgs = stretches = bad = 0
+    first = None
+    while off + 3 <= n:
+        if data[off] == 0xA3 and data[off + 1] == 0x95 and data[off + 2] in lengths:
+            ln = lengths[data[off + 2]]
+            if off + ln > n:
+                break  # the last message cut short
+            if data[off + 2] == 0x80 and data[off + 4] >= 3:
+                lengths[data[off + 3]] = data[off + 4]
+            off += ln
+            msgs += 1
+            continue
+        nxt = data.find(b"\xa3\x95", off + 1)
+        nxt = n if nxt < 0 else nxt
+        if nxt >= n and n - off < _DF_TAIL_BYTES:
+            break  # padding or garbage at the very end
+        if first is None or off != last_end:
+            stretches += 1
+            first = off if first is None else first
+        bad += nxt - off
+        last_end = off = nxt
+    return {"messages": msgs, "stretches": stretches, "corrupt_bytes": bad, "first_offset": first}
+
+
+def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, limits=None, **_):
     """ArduPilot dataflash (.BIN) through pymavlink.
 
     y: ``ATT`` Roll, Pitch or Yaw (deg -> rad; Yaw, a heading in [0, 360), unwrapped);
@@ -272,23 +346,40 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
     [-1, 1] about 1500 us. The streams are stamped TimeUS or TimeMS and
     arrive at different, uneven rates; all are interpolated onto a uniform grid
     at ``frame_s`` (default the ATT median interval), with a warning.
+
+    The log is scanned first (:func:`scan_dataflash`): more corrupt bytes than
+    ``limits.max_corrupt_fraction`` of the file raise a DataError naming the first
+    offset; fewer give one warning with the count. pymavlink's own messages (one line
+    per bad byte) are silenced (:func:`delaycomp.readlimits.quiet_library`). The grid
+    is bounded by ``limits`` as for ULog.
     """
     from pymavlink import mavutil
 
-    path_s, _ = _check_log(path, axis)
+    limits = as_limits(limits)
+    path_s, size = _check_log(path, axis, limits)
+    scan = scan_dataflash(read_regular_file(path_s, limits))
+    frac = scan["corrupt_bytes"] / size
+    if scan["stretches"]:
+        what = (f"{scan['stretches']:,} corrupt stretch(es), {scan['corrupt_bytes']:,} of {size:,} bytes "
+                f"({frac:.3g} of the file), the first at byte offset {scan['first_offset']:,}")
+        if frac > limits.max_corrupt_fraction:
+            raise DataError(f"{path_s}: byte offset {scan['first_offset']:,}: corrupted dataflash log: {what}; "
+                            f"{scan['messages']:,} messages readable ({limits.hint('max_corrupt_fraction')})")
+        warnings.warn(f"{path_s}: {what} skipped ({scan['messages']:,} messages read)", stacklevel=3)
+    rows = {k: [] for k in _DF_FIELDS}
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), quiet_library():
             warnings.simplefilter("ignore")
             mlog = mavutil.mavlink_connection(path_s, dialect="ardupilotmega")
-            rows = {"ATT": [], "IMU": [], "RATE": [], "RCIN": []}
             while True:
                 m = mlog.recv_match(type=list(rows))
                 if m is None:
                     break
-                d = m.to_dict()
-                ts = d.get("TimeUS")
-                ts = ts * 1e-6 if ts is not None else d.get("TimeMS", math.nan) * 1e-3
-                rows[m.get_type()].append((ts, d))
+                kind = m.get_type()
+                ts = getattr(m, "TimeUS", None)
+                ts = ts * 1e-6 if ts is not None else getattr(m, "TimeMS", math.nan) * 1e-3
+                # only the fields used: a dict per message would cost a kilobyte each
+                rows[kind].append((ts,) + tuple(getattr(m, k, math.nan) for k in _DF_FIELDS[kind]))
             mlog.close()
     except Exception as e:
         raise DataError(f"{path_s}: corrupted dataflash log ({type(e).__name__}: {e})") from None
@@ -296,8 +387,9 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
         raise DataError(f"{path_s}: no ATT messages (not an ArduPilot dataflash log, or corrupted)")
 
     def series(kind, *keys):
-        ts = np.array([r[0] for r in rows[kind]], dtype=float)
-        vals = [np.array([r[1].get(k, math.nan) for r in rows[kind]], dtype=float) for k in keys]
+        a = np.array(rows[kind], dtype=float).reshape(-1, 1 + len(_DF_FIELDS[kind]))
+        ts = a[:, 0]
+        vals = [a[:, 1 + _DF_FIELDS[kind].index(k)] for k in keys]
         order = np.argsort(ts, kind="stable")
         return _strict(ts[order], *(v[order] for v in vals))
 
@@ -324,9 +416,8 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
         rc = series("RCIN", ch)
         streams.append(rc[0])
         src["u"] = f"RCIN {ch}"
-    if frame_s is None:
-        frame_s = float(np.median(np.diff(ta)))
-    grid = _common_grid(path_s, streams, frame_s, "dataflash")
+    frame_s = _log_frame(path_s, frame_s, ta, "ATT", limits)
+    grid = _common_grid(path_s, streams, frame_s, "dataflash", limits)
     gi = lambda tt, v: np.interp(grid, tt, v)  # noqa: E731
     phi, theta, psi = gi(ta, roll), gi(ta, pitch), gi(ta, yaw)
     if len(rate) == 5:
@@ -339,7 +430,7 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
     u = (gi(rc[0], rc[1]) - 1500.0) / 500.0 if rc is not None else None
     src["ddy"] = _DERIVED
     return _resampled_run(path_s, "dataflash", "dataflash", ("ATT", "rate", "RCIN"), streams,
-                          grid, frame_s, axis, src, (y, dy, causal_derivative(dy, grid), u), tol)
+                          grid, frame_s, axis, src, (y, dy, causal_derivative(dy, grid), u), tol, limits)
 
 
 #: Public names of the two readers (``read_run`` calls them by format).

@@ -12,7 +12,8 @@ import os
 import numpy as np
 
 from .errors import DataError
-from .runs import DEFAULT_UNIFORM_TOLERANCE, Run
+from .readlimits import DEFAULT_LIMITS, ReadLimits, as_limits, check_regular_file, read_regular_file
+from .runs import DEFAULT_UNIFORM_TOLERANCE, Run, _frame_value
 
 from .flightlogs import (_DERIVED, AXES, _read_dataflash, _read_ulog, body_to_euler_rates, euler_from_quaternion,
                          euler_yaw_rate)
@@ -20,7 +21,7 @@ from .tables import (MAPPING_SIGNALS, TIME_UNITS, _build_run, _check_mapping, ca
                      resolve_mapping, run_from_dataframe)
 
 __all__ = ["read_run", "read_runs", "FORMATS", "AXES", "MAPPING_SIGNALS", "TIME_UNITS", "detect_format",
-           "euler_from_quaternion", "body_to_euler_rates", "euler_yaw_rate"]
+           "euler_from_quaternion", "body_to_euler_rates", "euler_yaw_rate", "ReadLimits", "DEFAULT_LIMITS"]
 
 
 #: Known format names.
@@ -35,15 +36,10 @@ CPHS2017_COLUMNS = ("time", "realtime", "ref", "inp", "dis", "q", "dq")
 # ---------------------------------------------------------------------------
 # text tables
 # ---------------------------------------------------------------------------
-def _read_text(path):
+def _read_text(path, limits=None):
+    """The UTF-8 text of a regular file, read with a bound (:mod:`delaycomp.readlimits`)."""
     path = os.fspath(path)
-    if os.path.isdir(path):
-        raise DataError(f"{path}: is a directory, not a file")
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file") from None
+    raw = read_regular_file(path, limits)
     if not raw.strip():
         raise DataError(f"{path}: empty file ({len(raw)} bytes)")
     try:
@@ -129,7 +125,7 @@ def _require(path, available, wanted, what="column"):
         )
 
 
-def _run_from_columns(path, cols, lines, meta, frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, name=""):
+def _run_from_columns(path, cols, lines, meta, frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, name="", limits=None):
     return Run(
         cols["t"],
         cols["y"],
@@ -140,6 +136,7 @@ def _run_from_columns(path, cols, lines, meta, frame_s=None, tol=DEFAULT_UNIFORM
         name=name,
         meta=meta,
         uniform_tolerance=tol,
+        limits=limits,
         _lines=lines,
         _warn_level=5,
     )
@@ -148,14 +145,14 @@ def _run_from_columns(path, cols, lines, meta, frame_s=None, tol=DEFAULT_UNIFORM
 # ---------------------------------------------------------------------------
 # formats
 # ---------------------------------------------------------------------------
-def _read_cphs2017(path, tol=DEFAULT_UNIFORM_TOLERANCE, **_):
+def _read_cphs2017(path, tol=DEFAULT_UNIFORM_TOLERANCE, limits=None, **_):
     """CPHS2017 tracking CSV (Yamagami et al. 2019): ``#`` comment lines, a
     comment header ``time,realtime,ref,inp,dis,state...`` and 7 numbers a row.
 
     The plant is q'' = inp + dis - q', so y = q, y' = dq, u = inp + dis and
     y'' = u - dq (exact for the simulated plant). Frame 1/60 s.
     """
-    text = _read_text(path)
+    text = _read_text(path, limits)
     t = _parse_table(path, text, names=list(CPHS2017_COLUMNS))
     header = [c for c in t.comments if c.startswith("time")]
     if header and not header[0].replace(" ", "").startswith("time,realtime,ref,inp,dis"):
@@ -180,6 +177,7 @@ def _read_cphs2017(path, tol=DEFAULT_UNIFORM_TOLERANCE, **_):
         meta,
         frame_s=1.0 / 60.0,
         tol=tol,
+        limits=limits,
     )
 
 
@@ -196,11 +194,31 @@ def _cphs_name_fields(base):
     return out
 
 
-def _read_delaycomp_csv(path, tol=DEFAULT_UNIFORM_TOLERANCE, **_):
+def _header_frame(path, value, lineno, time, limits):
+    """The ``# frame_s:`` of a delaycomp-csv header: a number of seconds > 0 that agrees
+    with the time column (within a factor 2 of its median interval: the header states
+    the frame of the rows below it), or a DataError naming file, line and key."""
+    where = f"{path}: line {lineno}: frame_s"
+    try:
+        frame_s = _frame_value(value, where)
+    except DataError as e:
+        raise DataError(str(e).replace(f"{where}: frame_s", where)) from None
+    d = np.diff(time)
+    d = d[np.isfinite(d) & (d > 0)]
+    if d.size:
+        med = float(np.median(d))
+        if not 0.5 * med <= frame_s <= 2.0 * med:
+            raise DataError(f"{where} = {frame_s:.6g} s disagrees with the time column, whose median interval is "
+                            f"{med:.6g} s (the header's frame must be within a factor 2 of it)")
+    return frame_s
+
+
+def _read_delaycomp_csv(path, tol=DEFAULT_UNIFORM_TOLERANCE, limits=None, **_):
     """The project's CSV (see :func:`delaycomp.runs.write_run`)."""
-    text = _read_text(path)
+    text = _read_text(path, limits)
     t = _parse_table(path, text)
     meta = {}
+    key_lines = {}
     lineno = 0
     for line in text.splitlines():
         lineno += 1
@@ -215,6 +233,7 @@ def _read_delaycomp_csv(path, tol=DEFAULT_UNIFORM_TOLERANCE, **_):
         k, v = body.split(":", 1)
         try:
             meta[k.strip()] = json.loads(v)
+            key_lines[k.strip()] = lineno
         except json.JSONDecodeError as e:
             raise DataError(f"{path}: line {lineno}: metadata {k.strip()!r} is not JSON: {e.msg}") from None
     if "delaycomp-csv" not in meta:
@@ -225,33 +244,40 @@ def _read_delaycomp_csv(path, tol=DEFAULT_UNIFORM_TOLERANCE, **_):
     if unknown:
         raise DataError(f"{path}: unknown column(s) {unknown}; delaycomp-csv has time,y,dy,ddy,u")
     frame_s = meta.pop("frame_s", None)
+    if frame_s is not None:
+        frame_s = _header_frame(path, frame_s, key_lines["frame_s"], t.column("time"), limits)
     name = meta.pop("name", "")
+    if not isinstance(name, str):
+        raise DataError(f"{path}: line {key_lines['name']}: name must be a JSON string, got {name!r}")
     meta["source"] = os.fspath(path)
     meta["format"] = "delaycomp-csv"
     cols = {"t": t.column("time"), "y": t.column("y"), "dy": t.column("dy")}
     for k in ("ddy", "u"):
         if k in t.names:
             cols[k] = t.column(k)
-    return _run_from_columns(path, cols, t.lines, meta, frame_s=frame_s, tol=tol, name=name)
+    return _run_from_columns(path, cols, t.lines, meta, frame_s=frame_s, tol=tol, name=name, limits=limits)
 
 
 def _read_csv(path, mapping=None, tol=DEFAULT_UNIFORM_TOLERANCE, delimiter=None, axis=None, time_unit="auto",
-              frame_s=None, **_):
+              frame_s=None, limits=None, **_):
     """Any numeric CSV with a header line, through pandas (:func:`delaycomp.tables.read_csv`)."""
-    return read_csv(path, mapping, axis=axis, time_unit=time_unit, frame_s=frame_s, tol=tol, delimiter=delimiter)
+    return read_csv(path, mapping, axis=axis, time_unit=time_unit, frame_s=frame_s, tol=tol, delimiter=delimiter,
+                    limits=limits)
 
 
-def _read_mat(path, mapping=None, tol=DEFAULT_UNIFORM_TOLERANCE, axis=None, time_unit="auto", frame_s=None, **_):
+def _read_mat(path, mapping=None, tol=DEFAULT_UNIFORM_TOLERANCE, axis=None, time_unit="auto", frame_s=None,
+              limits=None, **_):
     """MATLAB .mat (:func:`delaycomp.tables.read_mat`)."""
-    return read_mat(path, mapping, axis=axis, time_unit=time_unit, frame_s=frame_s, tol=tol)
+    return read_mat(path, mapping, axis=axis, time_unit=time_unit, frame_s=frame_s, tol=tol, limits=limits)
 
 
-def _read_parquet(path, mapping=None, tol=DEFAULT_UNIFORM_TOLERANCE, axis=None, time_unit="auto", frame_s=None, **_):
+def _read_parquet(path, mapping=None, tol=DEFAULT_UNIFORM_TOLERANCE, axis=None, time_unit="auto", frame_s=None,
+                  limits=None, **_):
     """Parquet with a column mapping (read with pyarrow), as a CSV table."""
     import pyarrow.parquet as pq
 
-    path_s = os.fspath(path)
-    if os.path.exists(path_s) and os.path.getsize(path_s) == 0:
+    path_s, size = check_regular_file(path, limits)
+    if size == 0:
         raise DataError(f"{path_s}: empty file (0 bytes)")
     try:
         table = pq.read_table(path_s)
@@ -269,7 +295,8 @@ def _read_parquet(path, mapping=None, tol=DEFAULT_UNIFORM_TOLERANCE, axis=None, 
             raise DataError(f"{path_s}: column {c!r} is not numeric: {e}") from None
     if cols["y"].size == 0:
         raise DataError(f"{path_s}: no rows")
-    return _build_run(path_s, "parquet", cols, m, axis=axis, time_unit=time_unit, frame_s=frame_s, tol=tol)
+    return _build_run(path_s, "parquet", cols, m, axis=axis, time_unit=time_unit, frame_s=frame_s, tol=tol,
+                      limits=limits)
 
 
 # -- JSBSim -----------------------------------------------------------------
@@ -303,7 +330,7 @@ def _jsbsim_key(name):
     return n
 
 
-def _read_jsbsim(path, mapping=None, axis="roll", tol=DEFAULT_UNIFORM_TOLERANCE, **_):
+def _read_jsbsim(path, mapping=None, axis="roll", tol=DEFAULT_UNIFORM_TOLERANCE, limits=None, **_):
     """JSBSim CSV output (``<output type="CSV">``): a ``Time`` column and
     property columns named by path (``attitude/phi-rad`` or
     ``/fdm/jsbsim/attitude/phi-rad``) or by JSBSim's group labels
@@ -318,7 +345,7 @@ def _read_jsbsim(path, mapping=None, axis="roll", tol=DEFAULT_UNIFORM_TOLERANCE,
     """
     if axis not in _JSBSIM_AXES:
         raise DataError(f"{os.fspath(path)}: axis must be one of {', '.join(AXES)} for jsbsim, got {axis!r}")
-    text = _read_text(path)
+    text = _read_text(path, limits)
     t = _parse_table(path, text)
     keys = [_jsbsim_key(n) for n in t.names]
     mapping = _check_mapping(mapping, os.fspath(path))
@@ -356,7 +383,7 @@ def _read_jsbsim(path, mapping=None, axis="roll", tol=DEFAULT_UNIFORM_TOLERANCE,
         cols["ddy"] = causal_derivative(cols["dy"], cols["t"])
         used["ddy"] = _DERIVED
     meta = {"format": "jsbsim", "source": os.fspath(path), "axis": axis, "columns": used, "units": {"y": "rad"}}
-    return _run_from_columns(path, cols, t.lines, meta, tol=tol)
+    return _run_from_columns(path, cols, t.lines, meta, tol=tol, limits=limits)
 
 
 def _read_fgnetfdm_record(path, **kw):
@@ -396,11 +423,8 @@ def detect_format(path):
         return "mat"
     if ext == "fdmrec":
         return "fgnetfdm-record"
-    try:
-        with open(p, encoding="utf-8", errors="replace") as fh:
-            head = fh.read(4096)
-    except OSError:
-        return "csv"
+    # a FIFO or device is refused here, before anything blocks on it
+    head = read_regular_file(p, max_bytes=4096).decode("utf-8", errors="replace")
     if head.startswith("# delaycomp-csv"):
         return "delaycomp-csv"
     if "# time,realtime,ref,inp,dis" in head:
@@ -412,7 +436,7 @@ def detect_format(path):
 
 
 def read_run(path, format="cphs2017", mapping=None, *, axis="roll", frame_s=None,
-             uniform_tolerance=DEFAULT_UNIFORM_TOLERANCE, time_unit="auto", **options):
+             uniform_tolerance=DEFAULT_UNIFORM_TOLERANCE, time_unit="auto", limits=None, **options):
     """Read one recorded run.
 
     Parameters
@@ -437,6 +461,12 @@ def read_run(path, format="cphs2017", mapping=None, *, axis="roll", frame_s=None
     time_unit : {'auto', 's', 'ms', 'us', 'ns'}
         Unit of the time column of the tables; ``'auto'`` detects it and says how in
         ``meta['time_unit']`` (and a warning when it is not seconds).
+    limits : ReadLimits or dict, optional
+        What the reader may allocate (default :data:`DEFAULT_LIMITS`): the file's size,
+        the longest gap in frames, the samples of a resampled run and their ratio to the
+        samples read, the corrupt fraction of a dataflash log
+        (:class:`delaycomp.readlimits.ReadLimits`). Checked before allocating; a file
+        beyond them raises a DataError naming the limit.
     **options
         ``delimiter`` for ``csv`` (default: detected).
 
@@ -448,13 +478,15 @@ def read_run(path, format="cphs2017", mapping=None, *, axis="roll", frame_s=None
     ------
     DataError
         Unreadable, empty, truncated or malformed file, wrong or missing
-        columns, non-monotonic time; the message names the file and the line
+        columns, non-monotonic time, not a regular file (a directory, FIFO or
+        device), beyond ``limits``; the message names the file and the line
         (text formats) or the offset/cause (binary formats).
     """
+    limits = as_limits(limits)
     if _is_dataframe(path):
         kw = {k: v for k, v in options.items() if k == "name"}
         return run_from_dataframe(path, mapping, axis=axis, time_unit=time_unit, frame_s=frame_s,
-                                  tol=uniform_tolerance, **kw)
+                                  tol=uniform_tolerance, limits=limits, **kw)
     fmt = str(format).lower()
     fmt = _ALIASES.get(fmt, fmt)
     if fmt == "auto":
@@ -464,7 +496,7 @@ def read_run(path, format="cphs2017", mapping=None, *, axis="roll", frame_s=None
     if mapping is not None and fmt not in ("csv", "mat", "parquet", "jsbsim"):
         raise DataError(f"{os.fspath(path)}: --map applies to csv, mat, parquet and jsbsim files, not to {fmt}")
     kw = dict(options)
-    kw.update(mapping=mapping, axis=axis, tol=uniform_tolerance, time_unit=time_unit)
+    kw.update(mapping=mapping, axis=axis, tol=uniform_tolerance, time_unit=time_unit, limits=limits)
     if frame_s is not None:
         kw["frame_s"] = frame_s
     return _READERS[fmt](path, **kw)

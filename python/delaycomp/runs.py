@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import DataError
+from .readlimits import check_gaps, check_grid
 
 __all__ = ["Run", "RunCheck", "write_run", "DEFAULT_UNIFORM_TOLERANCE", "SIGNALS"]
 
@@ -107,6 +108,19 @@ def _frame_of(t):
     return float(np.median(np.diff(t)))
 
 
+def _frame_value(frame_s, source):
+    """``frame_s`` as a positive finite float, or a DataError naming the source."""
+    try:
+        if isinstance(frame_s, (str, bytes, bool, np.bool_)):
+            raise TypeError
+        frame_s = float(frame_s)
+    except (TypeError, ValueError):
+        raise DataError(f"{source}: frame_s must be a number of seconds, got {frame_s!r}") from None
+    if not (math.isfinite(frame_s) and frame_s > 0):
+        raise DataError(f"{source}: frame_s must be a finite number of seconds > 0, got {frame_s!r}")
+    return frame_s
+
+
 def _gaps(t, frame_s):
     d = np.diff(t)
     idx = np.flatnonzero(d > _GAP_FRAMES * frame_s)
@@ -138,12 +152,18 @@ class Run:
         fraction of it (default 0.05), the run is resampled by linear
         interpolation onto the uniform grid ``t[0] + k frame_s`` with a
         warning that says by how much; ``meta['resampled']`` records it.
+    limits : ReadLimits or dict, optional
+        Keyword-only. Bounds on that resampling, checked before the grid is
+        allocated (:class:`delaycomp.readlimits.ReadLimits`: at most
+        ``max_gap_frames`` frames between two samples, at most ``max_samples``
+        samples and ``max_resample_ratio`` per sample given).
 
     Raises
     ------
     DataError
         Non-finite or non-increasing time (naming the source and the row),
-        signals of the wrong length, fewer than 2 samples.
+        signals of the wrong length, fewer than 2 samples, a frame that is not a
+        positive finite number, a resampling beyond ``limits``.
 
     Notes
     -----
@@ -162,7 +182,7 @@ class Run:
     meta: dict = field(default_factory=dict)
 
     def __init__(self, t, y, dy, ddy=None, u=None, frame_s=None, name="", meta=None, *,
-                 uniform_tolerance=DEFAULT_UNIFORM_TOLERANCE, _lines=None, _warn_level=3):
+                 uniform_tolerance=DEFAULT_UNIFORM_TOLERANCE, limits=None, _lines=None, _warn_level=3):
         meta = dict(meta or {})
         source = _source(meta)
         t = np.array(t, dtype=float).reshape(-1)
@@ -174,13 +194,14 @@ class Run:
             raise DataError(f"{source}: a run needs y and dy")
         if frame_s is None:
             frame_s = _frame_of(t)
-        frame_s = float(frame_s)
-        if not (math.isfinite(frame_s) and frame_s > 0):
-            raise DataError(f"{source}: frame_s must be > 0, got {frame_s!r}")
-        jitter = float(np.max(np.abs(np.diff(t) - frame_s)) / frame_s)
-        if jitter > uniform_tolerance:
+        frame_s = _frame_value(frame_s, source)
+        with np.errstate(over="ignore", invalid="ignore"):
+            jitter = float(np.max(np.abs(np.diff(t) - frame_s)) / frame_s)
+        if not jitter <= uniform_tolerance:
+            # bounded before anything of the grid's size is allocated
+            check_gaps(source, t, frame_s, limits, lines=_lines)
+            n_new = check_grid(source, t[0], t[-1], frame_s, t.size, limits)
             gaps = _gaps(t, frame_s)
-            n_new = int(math.floor((t[-1] - t[0]) / frame_s + 1e-9)) + 1
             grid = t[0] + frame_s * np.arange(n_new)
             for k, v in sig.items():
                 if v is not None:

@@ -28,7 +28,8 @@ import warnings
 import numpy as np
 
 from .errors import DataError
-from .runs import DEFAULT_UNIFORM_TOLERANCE, Run
+from .readlimits import check_regular_file
+from .runs import DEFAULT_UNIFORM_TOLERANCE, Run, _frame_value
 
 __all__ = [
     "MAPPING_SIGNALS",
@@ -255,7 +256,7 @@ def resolve_mapping(source, names, mapping, what="column", require=("t", "y")):
 # the run from columns
 # ---------------------------------------------------------------------------
 def _build_run(source, fmt, cols, used, *, axis=None, time_unit="auto", frame_s=None,
-               tol=DEFAULT_UNIFORM_TOLERANCE, lines=None, name="", warn_level=5):
+               tol=DEFAULT_UNIFORM_TOLERANCE, lines=None, name="", warn_level=5, limits=None):
     """A Run from named float columns (keys of MAPPING_SIGNALS): time unit, unwrapping,
     causal derivatives; ``used`` maps each signal to where it came from."""
     meta = {"format": fmt, "source": source, "mapping": dict(used)}
@@ -280,7 +281,8 @@ def _build_run(source, fmt, cols, used, *, axis=None, time_unit="auto", frame_s=
             meta["t0_s"] = t0 * TIME_UNITS[unit]
     elif frame_s is not None:
         n = len(cols["y"])
-        t = np.arange(n) * float(frame_s)
+        frame_s = _frame_value(frame_s, source)
+        t = np.arange(n) * frame_s
         meta["time_unit"] = {"unit": "s", "how": f"no time column: samples {frame_s:g} s apart (frame_s)"}
     else:
         raise DataError(f"{source}: no time column: name it with --map t=COLUMN (or give frame_s)")
@@ -300,7 +302,7 @@ def _build_run(source, fmt, cols, used, *, axis=None, time_unit="auto", frame_s=
     if derived:
         meta["derived"] = derived
     return Run(t, y, dy, ddy, cols.get("u"), frame_s=frame_s, name=name, meta=meta, uniform_tolerance=tol,
-               _lines=lines, _warn_level=warn_level + 1)
+               limits=limits, _lines=lines, _warn_level=warn_level + 1)
 
 
 def _held(x):
@@ -346,7 +348,7 @@ def _check_field_counts(src, header, data, sep, sep_name):
 
 
 def read_csv(path, mapping=None, *, axis=None, time_unit="auto", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE,
-             delimiter=None, comment="#", text=None):
+             delimiter=None, comment="#", text=None, limits=None):
     """A numeric CSV with a header line, read with pandas.
 
     Handles quoted fields and names, a UTF-8 byte-order mark, ``#`` comment lines, and
@@ -373,6 +375,8 @@ def read_csv(path, mapping=None, *, axis=None, time_unit="auto", frame_s=None, t
         Comment prefix of whole lines.
     text : str, optional
         The decoded text, if already read.
+    limits : ReadLimits or dict, optional
+        Bounds on the file and on resampling (:class:`delaycomp.readlimits.ReadLimits`).
 
     Returns
     -------
@@ -384,7 +388,7 @@ def read_csv(path, mapping=None, *, axis=None, time_unit="auto", frame_s=None, t
 
     src = os.fspath(path)
     if text is None:
-        text = _read_text(src)
+        text = _read_text(src, limits)
     text = text.lstrip("\ufeff")
     lines = text.splitlines()
     body = [(i + 1, ln) for i, ln in enumerate(lines) if ln.strip() and not (comment and ln.lstrip().startswith(comment))]
@@ -438,7 +442,7 @@ def read_csv(path, mapping=None, *, axis=None, time_unit="auto", frame_s=None, t
                             f"{raw.iloc[j]!r}{hint}")
         cols[key] = vals
     run = _build_run(src, "csv", cols, used, axis=axis, time_unit=time_unit, frame_s=frame_s, tol=tol,
-                     lines=row_lines if "t" in cols else None)
+                     lines=row_lines if "t" in cols else None, limits=limits)
     run.meta["separator"] = sep_name
     return run
 
@@ -512,7 +516,8 @@ def _mat_column(src, variables, ref):
     return a2[:, col - 1]
 
 
-def read_mat(path, mapping=None, *, axis=None, time_unit="auto", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE):
+def read_mat(path, mapping=None, *, axis=None, time_unit="auto", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE,
+             limits=None):
     """A MATLAB ``.mat`` file: vectors (or matrix columns) named by the mapping.
 
     Versions 4-7 are read with ``scipy.io.loadmat``, 7.3 (HDF5) with h5py. A mapping
@@ -533,15 +538,15 @@ def read_mat(path, mapping=None, *, axis=None, time_unit="auto", frame_s=None, t
         The frame, if the file has no time vector.
     tol : float
         Sampling tolerance before resampling.
+    limits : ReadLimits or dict, optional
+        Bounds on the file and on resampling (:class:`delaycomp.readlimits.ReadLimits`).
 
     Returns
     -------
     Run
     """
-    src = os.fspath(path)
-    if not os.path.exists(src):
-        raise DataError(f"{src}: no such file")
-    if os.path.getsize(src) == 0:
+    src, size = check_regular_file(path, limits)
+    if size == 0:
         raise DataError(f"{src}: empty file (0 bytes)")
     variables, version = _mat_variables(src)
     if not variables:
@@ -561,7 +566,7 @@ def read_mat(path, mapping=None, *, axis=None, time_unit="auto", frame_s=None, t
     for k, v in cols.items():
         if v.size != n:
             raise DataError(f"{src}: {used[k]!r} ({k}) has {v.size} samples, {used['y']!r} (y) has {n}")
-    run = _build_run(src, "mat", cols, used, axis=axis, time_unit=time_unit, frame_s=frame_s, tol=tol)
+    run = _build_run(src, "mat", cols, used, axis=axis, time_unit=time_unit, frame_s=frame_s, tol=tol, limits=limits)
     run.meta["mat_version"] = version
     return run
 
@@ -570,7 +575,7 @@ def read_mat(path, mapping=None, *, axis=None, time_unit="auto", frame_s=None, t
 # a pandas DataFrame
 # ---------------------------------------------------------------------------
 def run_from_dataframe(df, mapping=None, *, axis=None, time_unit="auto", frame_s=None,
-                       tol=DEFAULT_UNIFORM_TOLERANCE, name="dataframe"):
+                       tol=DEFAULT_UNIFORM_TOLERANCE, name="dataframe", limits=None):
     """A Run from a pandas DataFrame (columns named by the mapping, as for CSV).
 
     A ``DatetimeIndex`` or ``TimedeltaIndex`` is the time when no time column is
@@ -591,6 +596,8 @@ def run_from_dataframe(df, mapping=None, *, axis=None, time_unit="auto", frame_s
         Sampling tolerance before resampling.
     name : str
         Name of the run (and its source in messages).
+    limits : ReadLimits or dict, optional
+        Bounds on resampling (:class:`delaycomp.readlimits.ReadLimits`).
 
     Returns
     -------
@@ -631,4 +638,4 @@ def run_from_dataframe(df, mapping=None, *, axis=None, time_unit="auto", frame_s
         used["t"] = "<index>"
         time_unit = "s"
     return _build_run(src, "dataframe", cols, used, axis=axis, time_unit=time_unit, frame_s=frame_s, tol=tol,
-                      name=name, warn_level=4)
+                      name=name, warn_level=4, limits=limits)

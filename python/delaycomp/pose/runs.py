@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import DataError
+from ..readlimits import as_limits, check_gaps, check_grid, read_regular_file
+from ..runs import _frame_value
 from . import so3
 
 __all__ = ["PoseRun", "read_pose", "parse_pose_mapping", "resample", "TIME_UNITS", "RATE_UNITS", "MAPPING_KEYS"]
@@ -155,17 +157,15 @@ def parse_pose_mapping(items):
     return out
 
 
-def _read_table(path, delimiter=None):
+def _read_table(path, delimiter=None, limits=None):
     path = os.fspath(path)
-    if os.path.isdir(path):
-        raise DataError(f"{path}: is a directory, not a file")
+    raw = read_regular_file(path, limits)  # a FIFO or device is refused, the size bounded
     try:
-        with open(path, encoding="utf-8") as fh:
-            lines = fh.read().splitlines()
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file") from None
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not UTF-8 text") from None
+        lines = raw.decode("utf-8").splitlines()
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise DataError(f"{path}: line {line} (byte offset {e.start}): not UTF-8 text") from None
+    del raw
     rows = [(i, s.strip()) for i, s in enumerate(lines, start=1) if s.strip() and not s.lstrip().startswith("#")]
     if not rows:
         raise DataError(f"{path}: empty file (no header line)")
@@ -221,7 +221,7 @@ def _resolve(path, names, mapping):
     return cols
 
 
-def resample(t, q, p, frame_s):
+def resample(t, q, p, frame_s, limits=None, source="<pose>"):
     """Put an uneven pose series on the uniform grid ``t[0] + k frame_s``.
 
     Parameters
@@ -234,6 +234,11 @@ def resample(t, q, p, frame_s):
         Positions.
     frame_s : float
         Grid step, s.
+    limits : ReadLimits or dict, optional
+        Bounds on the grid, checked before it is made
+        (:class:`delaycomp.readlimits.ReadLimits`).
+    source : str
+        The file, for the messages.
 
     Returns
     -------
@@ -244,14 +249,14 @@ def resample(t, q, p, frame_s):
         raw interval after it: the predictors are causal on the resampled
         stream, which lags the live one by that interval at most.
     """
-    n = int(math.floor((t[-1] - t[0]) / frame_s + 1e-9)) + 1
+    n = check_grid(source, t[0], t[-1], frame_s, t.size, limits, what="the pose trace")
     grid = t[0] + frame_s * np.arange(n)
     qg = so3.continuous(so3.slerp(grid, t, q))
     pg = None if p is None else np.stack([np.interp(grid, t, p[:, i]) for i in range(3)], axis=1)
     return grid, qg, pg
 
 
-def read_pose(path, mapping=None, frame_s=None, uniform_tolerance=0.05):
+def read_pose(path, mapping=None, frame_s=None, uniform_tolerance=0.05, limits=None):
     """Read a pose trace (``--format pose``).
 
     Parameters
@@ -273,6 +278,9 @@ def read_pose(path, mapping=None, frame_s=None, uniform_tolerance=0.05):
         A trace whose intervals all lie within this fraction of the frame is
         used as it is; otherwise it is resampled with a warning giving the
         jitter (default 0.05).
+    limits : ReadLimits or dict, optional
+        What the reader may allocate (:class:`delaycomp.readlimits.ReadLimits`):
+        the file's size, the longest gap in frames, the resampled length.
 
     Returns
     -------
@@ -281,8 +289,9 @@ def read_pose(path, mapping=None, frame_s=None, uniform_tolerance=0.05):
     Raises
     ------
     DataError
-        Unreadable file, wrong columns, a non-number (file and line named),
-        non-increasing time, a zero or non-finite quaternion.
+        Unreadable file, not a regular file, wrong columns, a non-number (file
+        and line named), non-increasing time, a zero or non-finite quaternion, a
+        gap or resampled length beyond ``limits``.
 
     Warns
     -----
@@ -291,8 +300,9 @@ def read_pose(path, mapping=None, frame_s=None, uniform_tolerance=0.05):
         when samples with repeated time stamps are dropped.
     """
     path_s = os.fspath(path)
+    limits = as_limits(limits)
     m = parse_pose_mapping(mapping)
-    names, data, lines = _read_table(path_s, m.get("delimiter"))
+    names, data, lines = _read_table(path_s, m.get("delimiter"), limits)
     cols = _resolve(path_s, names, m)
     get = lambda k: data[:, cols[k][0]] * cols[k][1]  # noqa: E731
     unit = m.get("time_unit", "s")
@@ -327,9 +337,9 @@ def read_pose(path, mapping=None, frame_s=None, uniform_tolerance=0.05):
     if t.size < 3:
         raise DataError(f"{path_s}: only {t.size} sample(s); a pose trace needs at least 3")
     med = float(np.median(dt))
-    frame = float(frame_s) if frame_s is not None else med
+    frame = _frame_value(frame_s, path_s) if frame_s is not None else med
     if not (frame > 0 and math.isfinite(frame)):
-        raise DataError(f"frame_s must be > 0, got {frame_s!r}")
+        raise DataError(f"{path_s}: frame_s must be > 0, got {frame_s!r}")
     meta = {"format": "pose", "source": path_s, "time_unit": unit,
             "mapping": {k: (names[i], s) for k, (i, s) in cols.items()}, "raw_samples": int(t.size)}
     jitter = float(np.max(np.abs(dt - frame)) / frame)
@@ -340,8 +350,9 @@ def read_pose(path, mapping=None, frame_s=None, uniform_tolerance=0.05):
         msg = (f"{path_s}: uneven time stamps (median {med * 1e3:.4g} ms = {1 / med:.4g} Hz, intervals "
                f"{dt.min() * 1e3:.4g}-{dt.max() * 1e3:.4g} ms, jitter std {sd_ms:.3g} ms, max |dt - frame| "
                f"{100 * jitter:.0f} % of the frame): resampled by slerp onto a uniform {1 / frame:.4g} Hz grid")
+        check_gaps(path_s, t, frame, limits, lines=lines)
         warnings.warn(msg, stacklevel=2)
-        grid, qg, pg = resample(t, q, p, frame)
+        grid, qg, pg = resample(t, q, p, frame, limits, path_s)
         wg = None if w is None else np.stack([np.interp(grid, t, w[:, i]) for i in range(3)], axis=1)
         meta["resampled"] = {"frame_s": frame, "method": "slerp (orientation), linear (position)",
                              "raw_median_s": med, "raw_min_s": float(dt.min()), "raw_max_s": float(dt.max()),
