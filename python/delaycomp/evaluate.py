@@ -12,7 +12,7 @@ import numpy as np
 
 from . import metrics as M
 from . import predictors as P
-from .errors import DataError, DesignError
+from .errors import DataError, DesignError, naming_run
 
 __all__ = [
     "warmup_frames",
@@ -163,6 +163,7 @@ def _nan_record():
         "spike_count": -1, "spike_events": -1}
 
 
+@naming_run
 def evaluate_run(run, predictors=None, delays_frames=(3, 6, 12, 17), warmup_s=None, options=None,
                  spike_mu=DEFAULT_SPIKE_MU, context=None, spectra=False, on_result=None, specs=None):
     """Evaluate predictors on one run at several delays (Sec. 5.2 protocol).

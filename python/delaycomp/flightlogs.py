@@ -361,7 +361,7 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
     frac = scan["corrupt_bytes"] / size
     if scan["stretches"]:
         what = (f"{scan['stretches']:,} corrupt stretch(es), {scan['corrupt_bytes']:,} of {size:,} bytes "
-                f"({frac:.3g} of the file), the first at byte offset {scan['first_offset']:,}")
+                f"({frac:.2%} of the file), the first at byte offset {scan['first_offset']:,}")
         if frac > limits.max_corrupt_fraction:
             raise DataError(f"{path_s}: byte offset {scan['first_offset']:,}: corrupted dataflash log: {what}; "
                             f"{scan['messages']:,} messages readable ({limits.hint('max_corrupt_fraction')})")

@@ -34,7 +34,7 @@ import numpy as np
 from .errors import DataError
 
 __all__ = ["ReadLimits", "DEFAULT_LIMITS", "as_limits", "check_regular_file", "read_regular_file", "check_grid",
-           "check_gaps", "quiet_library", "naming_source"]
+           "check_gaps", "quiet_library"]
 
 
 @dataclass(frozen=True)
@@ -280,12 +280,12 @@ def check_grid(source, t_first, t_last, frame_s, n_from, limits=None, what="the 
     where = f"{key} = {frame_s:.6g} s: " if key else ""
     head = (f"{source}: {where}resampling {what} ({n_from:,} samples over {span:.6g} s) at a "
             f"{frame_s * 1e3:.4g} ms frame would make {n_f:,.0f} samples")
-    if not math.isfinite(n_f) or n_f > limits.max_samples:
-        raise DataError(f"{head}, more than a run may have ({limits.hint('max_samples')})")
     if n_f > limits.max_resample_ratio * max(int(n_from), 1):
         ratio = n_f / max(int(n_from), 1)
         raise DataError(f"{head}, {ratio:,.4g} per sample read (time stamps in bursts, or a frame_s too short?; "
                         f"{limits.hint('max_resample_ratio')})")
+    if n_f > limits.max_samples:
+        raise DataError(f"{head}, more than a run may have ({limits.hint('max_samples')})")
     return int(n_f)
 
 
@@ -386,34 +386,3 @@ def quiet_library(max_chars=1 << 20):
             tmp.seek(0)
             raw = tmp.read(max_chars).decode("utf-8", "replace")
             cap.text = buf.getvalue()[:max_chars] + raw
-
-
-# ---------------------------------------------------------------------------
-# errors of computations on a run
-# ---------------------------------------------------------------------------
-def naming_source(source, error):
-    """``error`` with ``source`` in front of its message if it does not name it yet.
-
-    Errors of a computation derived from a run (a fit, a warm-up) name the file the
-    run came from, as the readers' errors do.
-
-    Parameters
-    ----------
-    source : str
-        The file (or run name).
-    error : DelaycompError
-        The error raised.
-
-    Returns
-    -------
-    DelaycompError
-        The same error if it names ``source``, else a new one of the same type.
-    """
-    msg = str(error)
-    if not source or source in msg:
-        return error
-    try:
-        new = type(error)(f"{source}: {msg}")
-    except Exception:  # an error class with another signature: keep it
-        return error
-    return new

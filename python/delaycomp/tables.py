@@ -392,6 +392,7 @@ def read_csv(path, mapping=None, *, axis=None, time_unit="auto", frame_s=None, t
     text = text.lstrip("\ufeff")
     lines = text.splitlines()
     body = [(i + 1, ln) for i, ln in enumerate(lines) if ln.strip() and not (comment and ln.lstrip().startswith(comment))]
+    del lines, text  # the peak is while pandas parses: hold one copy of the text, not three
     if not body:
         raise DataError(f"{src}: no header line and no data rows")
     header_line, header = body[0]
@@ -407,7 +408,10 @@ def read_csv(path, mapping=None, *, axis=None, time_unit="auto", frame_s=None, t
               skipinitialspace=True, engine="python" if sep == r"\s+" else "c")
     clean = "\n".join(ln for _, ln in body)
     try:
-        df = pd.read_csv(io.StringIO(clean), **kw)
+        buf = io.StringIO(clean)
+        del clean
+        df = pd.read_csv(buf, **kw)
+        del buf
     except pd.errors.ParserError as e:
         msg = str(e)
         m = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", msg)
