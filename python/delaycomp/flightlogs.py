@@ -3,6 +3,7 @@ pitch or yaw (unwrapped), their streams interpolated onto one uniform grid; and 
 quaternion and Euler-angle kinematics they need. Called through
 :func:`delaycomp.readers.read_run` (formats ``ulog`` and ``dataflash``)."""
 
+import array
 import math
 import os
 import warnings
@@ -335,6 +336,14 @@ def scan_dataflash(data):
     return {"messages": msgs, "stretches": stretches, "corrupt_bytes": bad, "first_offset": first}
 
 
+def _df_value(v):
+    """A dataflash field as a float (NaN if it is not a number)."""
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
 def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, limits=None, **_):
     """ArduPilot dataflash (.BIN) through pymavlink.
 
@@ -366,7 +375,8 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
             raise DataError(f"{path_s}: byte offset {scan['first_offset']:,}: corrupted dataflash log: {what}; "
                             f"{scan['messages']:,} messages readable ({limits.hint('max_corrupt_fraction')})")
         warnings.warn(f"{path_s}: {what} skipped ({scan['messages']:,} messages read)", stacklevel=3)
-    rows = {k: [] for k in _DF_FIELDS}
+    # flat float arrays, one row of (time, fields...) per message: 8 bytes a value
+    rows = {k: array.array("d") for k in _DF_FIELDS}
     try:
         with warnings.catch_warnings(), quiet_library():
             warnings.simplefilter("ignore")
@@ -379,15 +389,17 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
                 ts = getattr(m, "TimeUS", None)
                 ts = ts * 1e-6 if ts is not None else getattr(m, "TimeMS", math.nan) * 1e-3
                 # only the fields used: a dict per message would cost a kilobyte each
-                rows[kind].append((ts,) + tuple(getattr(m, k, math.nan) for k in _DF_FIELDS[kind]))
+                rows[kind].append(ts)
+                rows[kind].extend(_df_value(getattr(m, k, math.nan)) for k in _DF_FIELDS[kind])
             mlog.close()
     except Exception as e:
         raise DataError(f"{path_s}: corrupted dataflash log ({type(e).__name__}: {e})") from None
-    if len(rows["ATT"]) < 2:
+    counts = {k: len(v) // (1 + len(_DF_FIELDS[k])) for k, v in rows.items()}
+    if counts["ATT"] < 2:
         raise DataError(f"{path_s}: no ATT messages (not an ArduPilot dataflash log, or corrupted)")
 
     def series(kind, *keys):
-        a = np.array(rows[kind], dtype=float).reshape(-1, 1 + len(_DF_FIELDS[kind]))
+        a = np.frombuffer(rows[kind], dtype=float).reshape(-1, 1 + len(_DF_FIELDS[kind]))
         ts = a[:, 0]
         vals = [a[:, 1 + _DF_FIELDS[kind].index(k)] for k in keys]
         order = np.argsort(ts, kind="stable")
@@ -399,11 +411,11 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
     src = {"y": f"ATT {axis.capitalize()}" + (" (unwrapped)" if axis == "yaw" else "")}
     streams = [ta]
     rate = None
-    if len(rows["RATE"]) >= 2:
+    if counts["RATE"] >= 2:
         tr, rr, rp, ry = series("RATE", "R", "P", "Y")
         rate = (tr, np.deg2rad(rr), np.deg2rad(rp), np.deg2rad(ry), None)
         src["dy"] = "RATE R/P/Y"
-    elif len(rows["IMU"]) >= 2:
+    elif counts["IMU"] >= 2:
         tr, gx, gy, gz = series("IMU", "GyrX", "GyrY", "GyrZ")
         rate = (tr, gx, gy, gz)
         src["dy"] = "IMU GyrX/GyrY/GyrZ -> Euler rates"
@@ -411,7 +423,7 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
         raise DataError(f"{path_s}: no RATE or IMU messages for the rate")
     streams.append(rate[0])
     rc = None
-    if len(rows["RCIN"]) >= 2:
+    if counts["RCIN"] >= 2:
         ch = {"roll": "C1", "pitch": "C2", "yaw": "C4"}[axis]
         rc = series("RCIN", ch)
         streams.append(rc[0])
