@@ -292,7 +292,8 @@ def main(argv=None):
             rows += crafted_table(other, commands=("tune", "identify"))
         sizes = [] if args.quick else size_table(tmp)
     if args.json:
-        print(json.dumps({"crafted": rows, "sizes": sizes}, indent=1))
+        clean = lambda r: [None if isinstance(x, float) and x != x else x for x in r]  # noqa: E731 (valid JSON: no NaN)
+        print(json.dumps({"crafted": [clean(r) for r in rows], "sizes": [clean(r) for r in sizes]}, indent=1))
         return 0
     load = os.getloadavg()
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; children limited to "
