@@ -131,8 +131,10 @@ impl LinearFractionalDelay {
         }
         if n > d {
             let (a, f) = (1.0 - self.frac, self.frac);
-            for k in d..n {
-                out[k] = a * x[k - self.whole] + f * x[k - d];
+            // out[k] = a x[k - whole] + f x[k - d] for k in d..n, over zipped
+            // slices (no bounds checks, so it vectorizes).
+            for ((o, &x1), &x2) in out[d..n].iter_mut().zip(&x[d - self.whole..n - self.whole]).zip(&x[..n - d]) {
+                *o = a * x1 + f * x2;
             }
             self.line.process_block(&x[head..], &mut []);
         }

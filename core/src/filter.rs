@@ -362,13 +362,33 @@ impl Filter {
         }
         let n = self.check_signals(signals, out.len() / no)?;
         let nc = self.channels.len();
-        // Fast path: one channel of input within max_abs runs the kind's block form
-        // (the same arithmetic as stepping, without the per-sample hold logic).
-        if nc == 1 && n > 0 && signals.iter().all(|s| all_within(s, self.max_abs)) {
+        // Fast path: one channel runs the kind's block form (the same arithmetic
+        // as stepping, without the per-sample hold logic) on every run of
+        // GUARD_BLOCK frames whose inputs are all within max_abs, and steps the
+        // others. Guarding block by block keeps the scan's data in L1 for the
+        // kernel (one pass over memory, not two), and a stray NaN costs one
+        // block of stepping, not the whole record.
+        if nc == 1 && n > 0 {
+            let ni = signals.len();
             let ch = &mut self.channels[0];
-            ch.stage.process_block(signals, out);
-            for (h, s) in ch.held.iter_mut().zip(signals) {
-                *h = s[n - 1];
+            let mut k0 = 0;
+            while k0 < n {
+                let k1 = (k0 + GUARD_BLOCK).min(n);
+                if block_within(signals, k0, k1, self.max_abs) {
+                    let mut part: [&[f64]; MAX_INPUTS] = [&[]; MAX_INPUTS];
+                    for (p, s) in part.iter_mut().zip(signals) {
+                        *p = &s[k0..k1];
+                    }
+                    ch.stage.process_block(&part[..ni], &mut out[k0 * no..k1 * no]);
+                    for (h, s) in ch.held.iter_mut().zip(signals) {
+                        *h = s[k1 - 1];
+                    }
+                } else {
+                    for k in k0..k1 {
+                        Self::step_channel(ch, Guard { max_abs: self.max_abs, nonfinite: &mut self.nonfinite, rejected: &mut self.rejected }, signals.iter().map(|s| s[k]), &mut out[k * no..(k + 1) * no]);
+                    }
+                }
+                k0 = k1;
             }
             return Ok(());
         }
@@ -423,25 +443,50 @@ struct Guard<'a> {
     rejected: &'a mut u64,
 }
 
-/// True when every value has `|x| <= max_abs` (false for NaN); branch-free
-/// so that it vectorizes: `x * 0.0` is NaN exactly for NaN and infinite x,
-/// and the largest |x| of the finite ones is compared once at the end.
-fn all_within(s: &[f64], max_abs: f64) -> bool {
+/// Frames per guarded block of [`Filter::process`]: its inputs (up to 10
+/// signals) and outputs stay in L1 between the guard's scan and the kernel.
+const GUARD_BLOCK: usize = 256;
+
+/// True when every input of frames `k0..k1` has `|x| <= max_abs`. First a
+/// cheap sufficient test, two operations per value: the rounded sum of
+/// non-negative terms is never below any of its terms (rounding is
+/// monotone), so `sum |x| <= max_abs` implies every `|x| <= max_abs`, and a
+/// NaN or infinity makes the sum fail the comparison. Only a block of large
+/// values (or a bad one) pays for the exact test, [`all_within`].
+fn block_within(signals: &[&[f64]], k0: usize, k1: usize, max_abs: f64) -> bool {
     let mut acc = [0.0f64; 8];
-    let mut big = [0.0f64; 8];
-    let chunks = s.chunks_exact(8);
-    let rest = chunks.remainder();
-    for c in chunks {
-        for j in 0..8 {
-            acc[j] += c[j] * 0.0;
-            big[j] = big[j].max(c[j].abs());
+    for s in signals {
+        let chunks = s[k0..k1].chunks_exact(8);
+        let rest = chunks.remainder();
+        for c in chunks {
+            for j in 0..8 {
+                acc[j] += c[j].abs();
+            }
+        }
+        for (j, &x) in rest.iter().enumerate() {
+            acc[j] += x.abs();
         }
     }
-    for (j, &x) in rest.iter().enumerate() {
-        acc[j] += x * 0.0;
-        big[j] = big[j].max(x.abs());
+    let total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    total <= max_abs || signals.iter().all(|s| all_within(&s[k0..k1], max_abs))
+}
+
+/// True when every value has `|x| <= max_abs` (false for NaN, whose
+/// comparisons are false); branch-free so that it vectorizes: one compare and
+/// one OR per value into four lanes of flags.
+fn all_within(s: &[f64], max_abs: f64) -> bool {
+    let mut bad = [0u64; 4];
+    let chunks = s.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for j in 0..4 {
+            bad[j] |= !(c[j].abs() <= max_abs) as u64;
+        }
     }
-    acc.iter().all(|a| *a == 0.0) && big.iter().all(|b| *b <= max_abs)
+    for &x in rest {
+        bad[0] |= !(x.abs() <= max_abs) as u64;
+    }
+    bad == [0; 4]
 }
 
 /// True when every value is finite; branch-free so that it vectorizes
@@ -497,6 +542,26 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn block_within_is_exact_on_both_of_its_paths() {
+        // Small values take the sum test, large ones the exact test; a NaN,
+        // an infinity or one value beyond the bound fails either way.
+        for base in [0.5, 90.0] {
+            let a = vec![base; 300];
+            let b = vec![-base; 300];
+            assert!(block_within(&[&a, &b], 0, 300, 100.0));
+            for bad in [f64::NAN, f64::INFINITY, -f64::INFINITY, 100.5, -1e300] {
+                for pos in [0, 7, 8, 150, 299] {
+                    let mut w = b.clone();
+                    w[pos] = bad;
+                    assert!(!block_within(&[&a, &w], 0, 300, 100.0), "base {base} pos {pos} {bad}");
+                    assert!(block_within(&[&a, &w], pos + 1, 300, 100.0) || pos == 299);
+                }
+            }
+        }
+        assert!(block_within(&[&[100.0, -100.0]], 0, 2, 100.0));
     }
 
     #[test]

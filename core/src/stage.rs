@@ -100,6 +100,7 @@ impl Stage {
             Stage::LinearDelay(d) => d.process_block(x[0], out),
             Stage::PadeDelay(f) | Stage::LeadLag(f) => f.process_block(x[0], out),
             Stage::Velocity(f) => f.process_block(x[0], x[1], out),
+            Stage::StateSpaceCoeff(f) => f.process_block(x[0], x[1], x[2], x[3], out),
             Stage::Spike(inner, s) => {
                 inner.process_block(x, out);
                 for (o, &y) in out.iter_mut().zip(x[0]) {

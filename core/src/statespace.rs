@@ -149,6 +149,59 @@ impl StateSpaceCoeff {
         c[0] * y + c[1] * dy + c[2] * ddy + c[3] * u + c[4] * i
     }
 
+    /// Many frames of clean input at once, bit for bit equal to
+    /// [`StateSpaceCoeff::step`] frame by frame. The block form splits the
+    /// arithmetic in two passes over [`SS_BLOCK`] frames: the memoryless part
+    /// `((c0 y + c1 y') + c2 y'') + c3 u` and the integral's increments
+    /// `T/2 (g(k) + g(k-1))` vectorize; what is left is the integral's
+    /// recursion, one dependent add per frame (a multiply-add with a leak),
+    /// and `+ c4 I`, in the order `step` sums them.
+    pub fn process_block(&mut self, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64]) {
+        let n = y.len();
+        let (dy, ddy, u, out) = (&dy[..n], &ddy[..n], &u[..n], &mut out[..n]);
+        let mut k0 = 0;
+        // A fresh or disturbed integral starts (or freezes) on its first frame.
+        while k0 < n && (self.integral.frozen || !self.integral.started) {
+            out[k0] = self.step(y[k0], dy[k0], ddy[k0], u[k0]);
+            k0 += 1;
+        }
+        let c = self.c;
+        let it = &mut self.integral;
+        let (w_u, w_y, half_t, decay) = (it.w_u, it.w_y, 0.5 * it.frame_s, it.decay);
+        let (mut value, mut g_prev) = (it.value, it.g_prev);
+        let mut inc = [0.0; SS_BLOCK];
+        while k0 < n {
+            let k1 = (k0 + SS_BLOCK).min(n);
+            let m = k1 - k0;
+            let (ys, dys, ddys, us) = (&y[k0..k1], &dy[k0..k1], &ddy[k0..k1], &u[k0..k1]);
+            let os = &mut out[k0..k1];
+            for ((((o, &yk), &dk), &ak), &uk) in os.iter_mut().zip(ys).zip(dys).zip(ddys).zip(us) {
+                *o = c[0] * yk + c[1] * dk + c[2] * ak + c[3] * uk;
+            }
+            let inc = &mut inc[..m];
+            for ((d, &yk), &uk) in inc.iter_mut().zip(ys).zip(us) {
+                let g = w_u * uk + w_y * yk;
+                *d = half_t * (g + g_prev);
+                g_prev = g;
+            }
+            if decay == 1.0 {
+                // 1.0 * I == I exactly: the leak-free recursion is one add.
+                for (o, &d) in os.iter_mut().zip(inc.iter()) {
+                    value += d;
+                    *o += c[4] * value;
+                }
+            } else {
+                for (o, &d) in os.iter_mut().zip(inc.iter()) {
+                    value = decay * value + d;
+                    *o += c[4] * value;
+                }
+            }
+            k0 = k1;
+        }
+        it.value = value;
+        it.g_prev = g_prev;
+    }
+
     /// Forget the integral.
     pub fn reset(&mut self) {
         self.integral.reset();
@@ -159,6 +212,10 @@ impl StateSpaceCoeff {
         self.integral.disturb();
     }
 }
+
+/// Frames per pass of [`StateSpaceCoeff::process_block`] (its increments
+/// live on the stack).
+pub const SS_BLOCK: usize = 128;
 
 /// Full form: `x = M r`, `x_p = Phi x + (Psi B) u`, `y_p = c_out . x_p`.
 #[derive(Debug, Clone)]
@@ -323,6 +380,37 @@ mod tests {
             let t = k as f64 * 0.02;
             let (a, b) = (full.step(t.sin(), t.cos(), -t.sin(), (3.0 * t).cos()), coef.step(t.sin(), t.cos(), -t.sin(), (3.0 * t).cos()));
             assert!((a - b).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn coefficient_block_equals_step_bit_for_bit() {
+        let c = [0.979, 0.19, 0.0127, 0.0103, 0.033];
+        for leak in [None, Some(2.0)] {
+            let mut integ = Integral::new(1.0 / 60.0, 0.7, -0.3, 0.25).unwrap();
+            if let Some(tau) = leak {
+                integ = integ.with_leak(tau).unwrap();
+            }
+            let mut a = StateSpaceCoeff::new(&c, integ).unwrap();
+            let mut s = a.clone();
+            let n = 700;
+            let sig = |f: f64| (0..n).map(|k| (k as f64 * f).sin() * 1.3 + 0.2).collect::<Vec<f64>>();
+            let (y, dy, ddy, u) = (sig(0.05), sig(0.11), sig(0.31), sig(0.07));
+            let mut out = vec![0.0; n];
+            // Blocks shorter than, equal to and longer than SS_BLOCK, and a
+            // disturbance between two of them.
+            for (lo, hi) in [(0, 1), (1, 5), (5, 133), (133, 261), (261, 262), (262, n)] {
+                if lo == 261 {
+                    a.disturb();
+                }
+                a.process_block(&y[lo..hi], &dy[lo..hi], &ddy[lo..hi], &u[lo..hi], &mut out[lo..hi]);
+            }
+            for k in 0..n {
+                if k == 261 {
+                    s.disturb();
+                }
+                assert_eq!(out[k], s.step(y[k], dy[k], ddy[k], u[k]), "leak {leak:?}, k {k}");
+            }
         }
     }
 

@@ -85,6 +85,10 @@ impl VelocityFir {
             2 => fir_block::<2>(&self.b, y, v, out, head),
             3 => fir_block::<3>(&self.b, y, v, out, head),
             4 => fir_block::<4>(&self.b, y, v, out, head),
+            5 => fir_block::<5>(&self.b, y, v, out, head),
+            6 => fir_block::<6>(&self.b, y, v, out, head),
+            7 => fir_block::<7>(&self.b, y, v, out, head),
+            8 => fir_block::<8>(&self.b, y, v, out, head),
             _ => {
                 for k in head..n {
                     let mut acc = 0.0;
@@ -112,16 +116,24 @@ impl VelocityFir {
     }
 }
 
+/// `out[k] = y[k] + sum_i b[i] v[k - i]` for `k >= start = M - 1`, summed in
+/// the order of [`VelocityFir::step`] (so bit for bit equal to it). Written
+/// over `windows` and zipped slices so that no index is bounds-checked and
+/// the loop over k vectorizes.
 #[inline]
 fn fir_block<const M: usize>(b: &[f64; MAX_TAPS], y: &[f64], v: &[f64], out: &mut [f64], start: usize) {
+    debug_assert_eq!(start, M - 1);
     let mut bb = [0.0; M];
     bb.copy_from_slice(&b[..M]);
-    for k in start..y.len() {
+    let n = y.len();
+    let (y, out) = (&y[start..n], &mut out[start..n]);
+    // Window j is v[j..j + M]; its last value is v[k] with k = j + M - 1.
+    for ((o, &yk), w) in out.iter_mut().zip(y).zip(v[..n].windows(M)) {
         let mut acc = 0.0;
         for i in 0..M {
-            acc += bb[i] * v[k - i];
+            acc += bb[i] * w[M - 1 - i];
         }
-        out[k] = y[k] + acc;
+        *o = yk + acc;
     }
 }
 
