@@ -239,7 +239,62 @@ pub fn kinds() -> Vec<Kind> {
         let c4 = if name.contains("coeff") { d["c"][4].as_f64().unwrap() } else { full_c4(&d) };
         add(&format!("{label} leak 5 s"), leaky, Some(0), Some(0), Some(leak_bound(c4, 1.0, tau, FRAME_S, MAX_ABS)));
     }
+    // The pose kinds (src/pose.rs): seven inputs (ten with a gyro), seven outputs.
+    for (label, design, clean, hist, garbage) in pose_kinds() {
+        add(label, design, clean, hist, garbage);
+    }
+    // A bank (one design per channel, three channels): each channel recovers as
+    // its design does, so the bank within the largest of their bounds.
+    let bank = serde_json::json!({"kind": "bank", "names": ["roll", "pitch", "yaw"],
+        "channels": [vector("extrapolator_200ms"), vector("mcfarland_200ms"), vector("state_space_coeff_cphs2017_plant")]});
+    let (c, h, g) = all(2);
+    add("bank extrapolator/mcfarland/state_space_coeff", bank, c, h, g);
     out
+}
+
+/// The pose kinds under test and their bounds (frames to recover), with the
+/// reason for each (`docs/robustness.md`).
+fn pose_kinds() -> Vec<(&'static str, serde_json::Value, Option<usize>, Option<usize>, Option<usize>)> {
+    let base = |kind: &str| serde_json::json!({"kind": kind, "frame_s": FRAME_S, "horizon_s": 0.05});
+    let with = |mut d: serde_json::Value, extra: serde_json::Value| {
+        for (k, v) in extra.as_object().unwrap() {
+            d[k] = v.clone();
+        }
+        d
+    };
+    vec![
+        // Rates by a backward difference: the output depends on the last two
+        // samples only.
+        ("pose_constant_velocity", base("pose_constant_velocity"), Some(1), Some(1), Some(1)),
+        // With a gyro: the current sample only (and the previous one for v).
+        ("pose_constant_velocity gyro", with(base("pose_constant_velocity"), serde_json::json!({"rates": "gyro"})), Some(1), Some(1), Some(1)),
+        // IEEE 1278.1 RVW: velocity and acceleration by differences, three samples.
+        ("pose_dis rvw", with(base("pose_dis"), serde_json::json!({"model": "rvw"})), Some(2), Some(2), Some(2)),
+        // Double exponential smoothing forgets as k (1 - alpha)^k: a held error
+        // of up to max_abs = 1e9 on a tail of amplitude 0.5 is below 1e-6
+        // relative once k 0.5^k < 5e-16, k = 57 (measured: 56); bound 80.
+        ("pose_desp", with(base("pose_desp"), serde_json::json!({"alpha": 0.5})), Some(80), Some(80), Some(80)),
+        // Per-axis Kalman filters forget at their steady-state closed-loop
+        // pole; for these noise settings the campaign measures at most 294
+        // frames (the bound is empirical, with a margin: 400).
+        (
+            "pose_kalman cv",
+            with(base("pose_kalman"), serde_json::json!({"model": "cv", "q_orientation": 1.0, "r_orientation": 1e-4, "q_position": 1.0, "r_position": 1e-4})),
+            Some(400),
+            Some(400),
+            Some(400),
+        ),
+        // The report's McFarland on each component of theta and p: one frame
+        // for the increment from the previous sample, then the inner's two
+        // taps of history.
+        (
+            "pose_tangent mcfarland",
+            serde_json::json!({"kind": "pose_tangent", "frame_s": FRAME_S, "inner": vector("mcfarland_200ms")}),
+            Some(3),
+            Some(3),
+            Some(3),
+        ),
+    ]
 }
 
 fn full_c4(d: &serde_json::Value) -> f64 {
@@ -286,9 +341,33 @@ impl Normal {
             scale: total,
         }
     }
-    /// Inputs of frame k (names as the filter's: x | y | y, dy | y, dy, ddy, u).
+    /// Inputs of frame k (names as the filter's: x | y | y, dy | y, dy, ddy, u;
+    /// the pose kinds' qw, qx, qy, qz, px, py, pz [, wx, wy, wz]).
     pub fn frame(&self, k: usize, ni: usize, out: &mut [f64]) {
         let t = k as f64 * FRAME_S;
+        if ni >= 7 {
+            // A pose: the rotation q = exp(r), r's components sinusoids of
+            // the three frequencies (|r| up to about 1.5 rad); the position the
+            // same sinusoids at the signal's scale; a gyro's body rates the
+            // components of r's rate (a smooth, normal-sized signal: recovery
+            // is measured against a fresh filter, not against the truth).
+            let mut r = [0.0; 3];
+            let mut dr = [0.0; 3];
+            let mut p = [0.0; 3];
+            for i in 0..3 {
+                let a = self.w[i] * t + self.ph[i];
+                r[i] = 0.5 * a.sin();
+                dr[i] = 0.5 * self.w[i] * a.cos();
+                p[i] = self.offset + self.scale * (self.w[(i + 1) % 3] * t + self.ph[i]).sin();
+            }
+            let q = delaycomp::pose::qexp(&r);
+            out[..4].copy_from_slice(&q);
+            out[4..7].copy_from_slice(&p);
+            if ni == 10 {
+                out[7..10].copy_from_slice(&dr);
+            }
+            return;
+        }
         let (mut y, mut dy, mut ddy) = (self.offset, 0.0, 0.0);
         for i in 0..3 {
             let a = self.w[i] * t + self.ph[i];
@@ -377,8 +456,8 @@ impl Driver {
             Driver::Rust(Filter::from_json(design, 1).unwrap())
         }
     }
-    /// Run a block; false on a non-OK status.
-    fn process(&mut self, sig: &[Vec<f64>], out: &mut [f64]) -> bool {
+    /// Run a block of `frames` frames; false on a non-OK status.
+    fn process(&mut self, sig: &[Vec<f64>], frames: usize, out: &mut [f64]) -> bool {
         match self {
             Driver::Rust(f) => {
                 let sl: Vec<&[f64]> = sig.iter().map(|s| s.as_slice()).collect();
@@ -386,7 +465,7 @@ impl Driver {
             }
             Driver::C(f) => {
                 let ptrs: Vec<*const f64> = sig.iter().map(|s| s.as_ptr()).collect();
-                unsafe { dc_filter_process(*f, ptrs.as_ptr(), ptrs.len(), out.len(), out.as_mut_ptr()) == DcStatus::Ok }
+                unsafe { dc_filter_process(*f, ptrs.as_ptr(), ptrs.len(), frames, out.as_mut_ptr()) == DcStatus::Ok }
             }
         }
     }
@@ -406,12 +485,14 @@ impl Drop for Driver {
     }
 }
 
-/// Feed `frames` (one Vec per input) in random blocks, or frame by frame;
-/// returns the outputs.
-fn feed(d: &mut Driver, sig: &[Vec<f64>], rng: &mut Rng, o: &mut Outcome) -> Vec<f64> {
-    let n = sig[0].len();
+/// Feed `frames` (one Vec per input, sample-major over `nch` channels) in
+/// random blocks, or frame by frame; returns the outputs (`no` per channel
+/// and frame).
+fn feed(d: &mut Driver, sig: &[Vec<f64>], nch: usize, no: usize, rng: &mut Rng, o: &mut Outcome) -> Vec<f64> {
+    let n = sig[0].len() / nch;
     let ni = sig.len();
-    let mut out = vec![0.0; n];
+    let w = nch * no;
+    let mut out = vec![0.0; n * w];
     let mut k = 0;
     while k < n {
         let len = match rng.int(0, 3) {
@@ -421,11 +502,12 @@ fn feed(d: &mut Driver, sig: &[Vec<f64>], rng: &mut Rng, o: &mut Outcome) -> Vec
         }
         .min(n - k);
         if len == 1 && rng.int(0, 1) == 0 {
-            let x: Vec<f64> = (0..ni).map(|i| sig[i][k]).collect();
-            o.bad_status |= !d.step(&x, &mut out[k..k + 1]);
+            // step is channel-major: x[ch * ni + i].
+            let x: Vec<f64> = (0..nch * ni).map(|j| sig[j % ni][k * nch + j / ni]).collect();
+            o.bad_status |= !d.step(&x, &mut out[k * w..(k + 1) * w]);
         } else {
-            let block: Vec<Vec<f64>> = sig.iter().map(|s| s[k..k + len].to_vec()).collect();
-            o.bad_status |= !d.process(&block, &mut out[k..k + len]);
+            let block: Vec<Vec<f64>> = sig.iter().map(|s| s[k * nch..(k + len) * nch].to_vec()).collect();
+            o.bad_status |= !d.process(&block, len, &mut out[k * w..(k + len) * w]);
         }
         k += len;
     }
@@ -438,49 +520,60 @@ pub fn trial(kind: &Kind, class: Class, history: bool, c_abi: bool, rng: &mut Rn
     let mut o = Outcome::default();
     let mut rng2 = rng.clone();
     let res = catch_unwind(AssertUnwindSafe(|| {
-        let ni = Filter::from_json(&kind.design, 1).unwrap().inputs().len();
-        let pre_sig = Normal::new(&mut rng2);
-        let tail_sig = Normal::new(&mut rng2);
+        let probe = Filter::from_json(&kind.design, 1).unwrap();
+        // A bank runs one channel per design; a pose kind writes 7 outputs.
+        let (ni, nch, no) = (probe.inputs().len(), probe.channels(), probe.n_outputs());
+        let w = nch * no;
+        let pre_sig: Vec<Normal> = (0..nch).map(|_| Normal::new(&mut rng2)).collect();
+        let tail_sig: Vec<Normal> = (0..nch).map(|_| Normal::new(&mut rng2)).collect();
         let n_pre = if history { rng2.int(50, 2000) } else { 0 };
         let n_adv = rng2.int(1, 400);
         let n_tail = kind.tail_len(class, history);
-        let mut sig = vec![Vec::with_capacity(n_pre + n_adv + n_tail); ni];
-        let mut buf = [0.0; 4];
+        // Sample-major: sig[i][k * nch + ch].
+        let mut sig = vec![Vec::with_capacity((n_pre + n_adv + n_tail) * nch); ni];
+        let mut buf = [0.0; 10];
         for k in 0..n_pre {
-            pre_sig.frame(k, ni, &mut buf);
-            for i in 0..ni {
-                sig[i].push(buf[i]);
+            for ps in &pre_sig {
+                ps.frame(k, ni, &mut buf);
+                for i in 0..ni {
+                    sig[i].push(buf[i]);
+                }
             }
         }
         for k in 0..n_adv {
-            pre_sig.frame(n_pre + k, ni, &mut buf);
-            let forced = rng2.int(0, ni - 1);
-            for i in 0..ni {
-                let v = adversarial(&mut rng2, class, i == forced, buf[i]);
-                sig[i].push(v);
+            for ps in &pre_sig {
+                ps.frame(n_pre + k, ni, &mut buf);
+                let forced = rng2.int(0, ni - 1);
+                for i in 0..ni {
+                    let v = adversarial(&mut rng2, class, i == forced, buf[i]);
+                    sig[i].push(v);
+                }
             }
         }
-        let mut tail = vec![Vec::with_capacity(n_tail); ni];
+        let mut tail = vec![Vec::with_capacity(n_tail * nch); ni];
         for k in 0..n_tail {
-            tail_sig.frame(k, ni, &mut buf);
-            for i in 0..ni {
-                sig[i].push(buf[i]);
-                tail[i].push(buf[i]);
+            for ts in &tail_sig {
+                ts.frame(k, ni, &mut buf);
+                for i in 0..ni {
+                    sig[i].push(buf[i]);
+                    tail[i].push(buf[i]);
+                }
             }
         }
         let mut d = Driver::new(&kind.design, c_abi);
-        let out = feed(&mut d, &sig, &mut rng2, &mut o);
+        let out = feed(&mut d, &sig, nch, no, &mut rng2, &mut o);
         let mut fresh = Driver::new(&kind.design, false);
-        let mut want = vec![0.0; n_tail];
-        o.bad_status |= !fresh.process(&tail, &mut want);
-        o.samples = (out.len() * ni) as u64;
+        let mut want = vec![0.0; n_tail * w];
+        o.bad_status |= !fresh.process(&tail, n_tail, &mut want);
+        o.samples = (sig[0].len() * ni) as u64;
         o.nonfinite_outputs = out.iter().filter(|v| !v.is_finite()).count() as u64;
-        let got = &out[n_pre + n_adv..];
-        let s = tail_sig.scale;
+        let got = &out[(n_pre + n_adv) * w..];
+        let s = tail_sig.iter().map(|t| t.scale).fold(f64::INFINITY, f64::min);
         let mut last_bad = None;
         let mut final_rel: f64 = 0.0;
-        for k in 0..n_tail {
-            let rel = (got[k] - want[k]).abs() / want[k].abs().max(s);
+        for j in 0..n_tail * w {
+            let k = j / w;
+            let rel = (got[j] - want[j]).abs() / want[j].abs().max(s);
             if !(rel <= TOL) {
                 last_bad = Some(k);
             }

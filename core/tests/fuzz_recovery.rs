@@ -69,6 +69,12 @@ proptest! {
         for kind in kinds() {
             let mut f = Filter::from_json(&kind.design, 1).unwrap();
             let ni = f.inputs().len();
+            // Frames here hold 4 values and one output: the pose kinds (7 or
+            // 10 inputs, 7 outputs) and banks (several channels) are the
+            // campaign's and the short run's above.
+            if ni > 4 || f.n_outputs() != 1 || f.channels() != 1 {
+                continue;
+            }
             let tail = engine::Normal::new(&mut rng);
             let class = if adv.iter().all(|fr| fr[..ni].iter().any(|v| !(v.abs() <= 1e9))) { Class::NonFinite } else { Class::Garbage };
             // Kinds with long bounds are the campaign's (this runs in debug builds).
