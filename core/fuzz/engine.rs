@@ -248,7 +248,7 @@ pub fn kinds() -> Vec<Kind> {
     let bank = serde_json::json!({"kind": "bank", "names": ["roll", "pitch", "yaw"],
         "channels": [vector("extrapolator_200ms"), vector("mcfarland_200ms"), vector("state_space_coeff_cphs2017_plant")]});
     let (c, h, g) = all(2);
-    add("bank extrapolator/mcfarland/state_space_coeff", bank, c, h, g);
+    add("bank extrapolator/mcfarland/ssc", bank, c, h, g);
     out
 }
 

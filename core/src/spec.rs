@@ -83,6 +83,8 @@
 //! | `adaptive` (all) | input guard; no learning while a disturbed sample is in the window (n + m frames) | 0 after non-finite or rejected input from a fresh start (exact); after history, theta/P are exactly those before the disturbance |
 //! | `adaptive` (all), after normal history or finite garbage | what was learnt is memory by design: `rls`, `sa`, `robbins_monro` keep it (decreasing gains), `rls_forgetting`, `sa_forgetting`, `lms`, `kaczmarz` forget it only as fast as the excitation of every direction allows | not bounded; output finite, \|theta_i\| <= `theta_max`, P capped (measured in `docs/robustness.md`) |
 //! | `state_space_coeff`, `state_space` | input guard; the integral restarts at `integral_init` at the first clean frame after a disturbed one | 0 after non-finite or rejected input (exact); after finite garbage: with `integral_leak_s` = tau, `(ln(max_abs T/s) + 14) tau / T`; without it, only when the integral weights are 0 |
+//! | `pose_*` | input guard (per component; a quaternion of norm < 1e-9 is replaced by the last valid one); a non-finite prediction restarts the estimator | `pose_constant_velocity` 1, `pose_dis` (`rvw`) 2, `pose_tangent` (McFarland) taps, `pose_desp` as `k (1 - alpha)^k` decays (80 at alpha 0.5), `pose_kalman` at its closed-loop pole (400 measured-with-margin for the fuzz design) |
+//! | `bank` | each channel as its design | the largest of its designs' bounds |
 
 use serde_json::{Map, Value};
 
