@@ -3,8 +3,14 @@ FilterLMS (n = 3) and a per-sample Python loop, all measured in the same run;
 and the state_space_coeff kind beside McFarland. With --windup, the 10^7-sample
 RLS wind-up check of issue 3 (5 minutes of zero velocity with lambda = 0.99).
 
-Run: .venv/bin/python bench/adaptive.py [--samples N] [--quick] [--windup]
-Goals: RLS <= 50 ns/sample/channel and >= 100x faster than padasip.
+The speed-up over padasip is timed in interleaved rounds on the same samples
+(each round runs the core and padasip once on the first ``--padasip-samples``
+samples, in alternating order) and printed per round as min and median; so is
+state_space_coeff against McFarland. ``--quick`` prints no verdict.
+
+Run: .venv/bin/python bench/adaptive.py [--samples N] [--rounds R] [--quick] [--windup]
+Goals: RLS <= 50 ns/sample/channel and >= 100x faster than padasip (issue 3);
+state_space_coeff <= McFarland per sample (issue 13).
 """
 
 import argparse
@@ -15,7 +21,7 @@ import numpy as np
 import delaycomp as dc
 from delaycomp.mcfarland import sinusoidal_filter
 
-from _common import best_of
+from _common import best_of, interleaved_rounds, load_average_text, min_median
 
 T = 1 / 60
 ALGS = ["rls", "rls_forgetting", "kaczmarz", "sa", "sa_forgetting", "lms", "robbins_monro"]
@@ -67,11 +73,16 @@ def python_rls_loop(y, v, n, lam=0.99, delta=1e-3):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1_000_000)
-    ap.add_argument("--quick", action="store_true", help="100k samples, fewer repeats")
+    ap.add_argument("--quick", action="store_true", help="100k samples, 3 rounds, no verdict")
+    ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds against padasip and McFarland (default 7)")
+    ap.add_argument("--padasip-samples", type=int, default=20_000,
+                    help="samples of each interleaved core/padasip round (default 20000)")
     ap.add_argument("--windup", action="store_true", help="also run the 10^7-sample wind-up check")
     args = ap.parse_args()
     N = 100_000 if args.quick else args.samples
-    n_slow = 5_000 if args.quick else 20_000
+    n_slow = 5_000 if args.quick else args.padasip_samples
+    rounds = 3 if args.quick else args.rounds
+    load_before = load_average_text()
     n = 12
     y, v = signal(N)
     rows = []
@@ -92,29 +103,54 @@ def main():
 
     rows.append(("core rls_forgetting via per-sample Python step()", best_of(py_step, 1) / n_slow * 1e9, 0))
     rows.append(("pure-Python/numpy RLS loop", best_of(lambda: python_rls_loop(ys, vs, n), 1) / n_slow * 1e9, 0))
-    try:
-        import padasip
-
-        rows.append(("padasip FilterRLS (n=3, mu=0.99)", best_of(lambda: padasip_loop(padasip.filters.FilterRLS, ys, vs, n, mu=0.99), 1) / n_slow * 1e9, 0))
-        rows.append(("padasip FilterLMS (n=3, mu=0.05)", best_of(lambda: padasip_loop(padasip.filters.FilterLMS, ys, vs, n, mu=0.05), 1) / n_slow * 1e9, 0))
-    except ImportError:
-        print("padasip not installed (pip install delaycomp[bench]): skipped")
-    # state-space coefficient form beside McFarland
+    # state-space coefficient form beside McFarland: same samples, interleaved rounds
     ddy = np.gradient(v, T)
     u = np.cos(1.1 * np.arange(N) * T)
     ssc = dc.StateSpaceCoefficients([1.0, 0.19, 0.0169, 4.4e-4, 3.5e-5], T)
-    rows.append(("core state_space_coeff", core_ns(ssc, (y, v, ddy, u), N), 1))
     mcf = sinusoidal_filter(0.2, T)
-    rows.append(("core mcfarland", core_ns(mcf, (y, v), N), 1))
-    print(f"{N} samples per core filter (fastest of repeated 100k-sample runs); Python loops {n_slow} samples; delay_frames = {n}\n")
+    m = min(N, 200_000)
+    sig4 = [s[:m] for s in (y, v, ddy, u)]
+    ts = interleaved_rounds({"ssc": lambda: (ssc.reset(), ssc.process(*sig4)),
+                             "mcf": lambda: (mcf.reset(), mcf.process(*sig4[:2]))}, rounds, number=3)
+    rows.append(("core state_space_coeff", min(ts["ssc"]) / m * 1e9, 1))
+    rows.append(("core mcfarland", min(ts["mcf"]) / m * 1e9, 1))
+    ssc_ratio = min_median([a / b for a, b in zip(ts["ssc"], ts["mcf"])])
+    # padasip beside the core, on the same n_slow samples, in interleaved rounds
+    speedups = {}
+    try:
+        import padasip
+
+        core_rls = dc.AdaptivePredictor("rls_forgetting", n)
+        core_lms = dc.AdaptivePredictor("lms", n)
+        fns = {
+            "core rls": lambda: (core_rls.reset(), core_rls.process(ys, vs)),
+            "padasip rls": lambda: padasip_loop(padasip.filters.FilterRLS, ys, vs, n, mu=0.99),
+            "core lms": lambda: (core_lms.reset(), core_lms.process(ys, vs)),
+            "padasip lms": lambda: padasip_loop(padasip.filters.FilterLMS, ys, vs, n, mu=0.05),
+        }
+        tp = interleaved_rounds(fns, rounds)
+        rows.append(("padasip FilterRLS (n=3, mu=0.99)", min(tp["padasip rls"]) / n_slow * 1e9, 0))
+        rows.append(("padasip FilterLMS (n=3, mu=0.05)", min(tp["padasip lms"]) / n_slow * 1e9, 0))
+        for alg in ("rls", "lms"):
+            speedups[alg] = min_median([p / c for p, c in zip(tp[f"padasip {alg}"], tp[f"core {alg}"])])
+    except ImportError:
+        print("padasip not installed (pip install delaycomp[bench]): skipped")
+    load_after = load_average_text()
+    print(f"{N} samples per core filter (fastest of repeated 100k-sample runs); Python loops {n_slow} samples; delay_frames = {n}")
+    print(f"{load_before} before, {load_after} after\n")
     print(f"{'filter':58s} {'ns/sample':>10s}")
     for name, ns, _ in rows:
         print(f"{name:58s} {ns:10.1f}")
     d = dict((r[0], r[1]) for r in rows)
-    if "padasip FilterRLS (n=3, mu=0.99)" in d:
-        sp = d["padasip FilterRLS (n=3, mu=0.99)"] / d["core rls_forgetting"]
-        print(f"\nRLS (forgetting) speed-up over padasip FilterRLS: {sp:.0f}x (goal >= 100x); "
-              f"core RLS {d['core rls']:.1f} ns/sample (goal <= 50)")
+    verdict = lambda ok: "(quick: no verdict)" if args.quick else ("met" if ok else "NOT met")
+    print(f"\n{rounds} interleaved rounds on the same samples, ratio per round (min / median):")
+    if speedups:
+        for alg, label in (("rls", "RLS (forgetting) over padasip FilterRLS"), ("lms", "LMS over padasip FilterLMS")):
+            lo, med = speedups[alg]
+            print(f"  speed-up of the core {label} on {n_slow} samples: {lo:.0f}x / {med:.0f}x (goal >= 100x): {verdict(lo >= 100)}")
+    print(f"  core RLS {d['core rls']:.1f} ns/sample (goal <= 50): {verdict(d['core rls'] <= 50)}")
+    print(f"  state_space_coeff / mcfarland on {m} samples: {ssc_ratio[0]:.2f} / {ssc_ratio[1]:.2f} (goal <= 1): "
+          f"{verdict(ssc_ratio[1] <= 1)}")
     if args.windup:
         windup(10_000_000)
 

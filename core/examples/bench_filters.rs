@@ -422,7 +422,13 @@ fn main() {
                     "core_ns_min": cmin, "core_ns_median": cmed, "ratio_min": rmin, "ratio_median": rmed}));
             }
         }
-        let doc = serde_json::json!({"rounds": rounds, "quick": quick, "load_before": load_before, "load_after": load_after, "rows": rows});
+        let mut ssc_rows = Vec::new();
+        for (n, _, t) in &results {
+            let ratio: Vec<f64> = t.core[ssc].iter().zip(&t.core[mcf]).map(|(a, b)| a / b).collect();
+            let (rmin, rmed) = min_median(&ratio);
+            ssc_rows.push(serde_json::json!({"samples": n, "ratio_min": rmin, "ratio_median": rmed}));
+        }
+        let doc = serde_json::json!({"rounds": rounds, "quick": quick, "load_before": load_before, "load_after": load_after, "rows": rows, "ssc_vs_mcfarland": ssc_rows});
         println!("{doc}");
         return;
     }
