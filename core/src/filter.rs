@@ -374,12 +374,19 @@ impl Filter {
             let mut k0 = 0;
             while k0 < n {
                 let k1 = (k0 + GUARD_BLOCK).min(n);
-                if block_within(signals, k0, k1, self.max_abs) {
-                    let mut part: [&[f64]; MAX_INPUTS] = [&[]; MAX_INPUTS];
-                    for (p, s) in part.iter_mut().zip(signals) {
-                        *p = &s[k0..k1];
-                    }
-                    ch.stage.process_block(&part[..ni], &mut out[k0 * no..k1 * no]);
+                let mut part: [&[f64]; MAX_INPUTS] = [&[]; MAX_INPUTS];
+                for (p, s) in part.iter_mut().zip(signals) {
+                    *p = &s[k0..k1];
+                }
+                let o = &mut out[k0 * no..k1 * no];
+                // The kinds with a fused guard check while they compute (one
+                // pass over memory); the others are scanned, then run.
+                let ran = ch.stage.process_block_within(&part[..ni], o, self.max_abs)
+                    || (block_within(signals, k0, k1, self.max_abs) && {
+                        ch.stage.process_block(&part[..ni], o);
+                        true
+                    });
+                if ran {
                     for (h, s) in ch.held.iter_mut().zip(signals) {
                         *h = s[k1 - 1];
                     }
@@ -454,22 +461,28 @@ const GUARD_BLOCK: usize = 256;
 /// NaN or infinity makes the sum fail the comparison. Only a block of large
 /// values (or a bad one) pays for the exact test, [`all_within`].
 fn block_within(signals: &[&[f64]], k0: usize, k1: usize, max_abs: f64) -> bool {
-    let mut acc = [0.0f64; 8];
-    for s in signals {
-        let chunks = s[k0..k1].chunks_exact(8);
-        let rest = chunks.remainder();
-        for c in chunks {
-            for j in 0..8 {
-                acc[j] += c[j].abs();
-            }
-        }
-        for (j, &x) in rest.iter().enumerate() {
-            acc[j] += x.abs();
-        }
-    }
-    let total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    let total: f64 = signals.iter().map(|s| abs_sum(&s[k0..k1])).sum();
     total <= max_abs || signals.iter().all(|s| all_within(&s[k0..k1], max_abs))
 }
+
+/// `sum |x|` in eight lanes (so that it vectorizes: one accumulator would be
+/// a chain of dependent adds). NaN if any x is NaN, infinite if any is; never
+/// below any |x| (whatever the order of the additions).
+pub(crate) fn abs_sum(s: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let chunks = s.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for j in 0..8 {
+            acc[j] += c[j].abs();
+        }
+    }
+    for (j, &x) in rest.iter().enumerate() {
+        acc[j] += x.abs();
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+}
+
 
 /// True when every value has `|x| <= max_abs` (false for NaN, whose
 /// comparisons are false); branch-free so that it vectorizes: one compare and

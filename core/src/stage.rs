@@ -130,6 +130,18 @@ impl Stage {
         }
     }
 
+    /// [`Stage::process_block`] with the input guard fused into the kernel,
+    /// for the kinds that have such a form (the velocity forms): true when it
+    /// ran and every input was within `max_abs`; false, with the state
+    /// unchanged and `out` scratch, when it did not prove that or the kind
+    /// has no fused form (the caller then guards the block itself).
+    pub fn process_block_within(&mut self, x: &[&[f64]], out: &mut [f64], max_abs: f64) -> bool {
+        match self {
+            Stage::Velocity(f) => f.process_block_within(x[0], x[1], out, max_abs),
+            _ => false,
+        }
+    }
+
     /// Input signal names.
     pub fn inputs(&self) -> Inputs {
         match self {

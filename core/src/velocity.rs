@@ -104,6 +104,27 @@ impl VelocityFir {
         }
     }
 
+    /// [`VelocityFir::process_block`] with the input guard of
+    /// [`crate::filter::Filter::process`] checked after the kernel instead of
+    /// before it: the kernel reads the block from memory (its arithmetic
+    /// overlaps the loads), then the guard's sum test reads it from L1 (a
+    /// scan before the kernel would be a pass over memory with nothing to
+    /// overlap). The block counts as clean when `sum |y| + |v| <= max_abs`,
+    /// which proves every sample within the bound (see `block_within` in
+    /// `filter.rs`). Returns false, with the state as before the call and
+    /// `out` scratch, when it does not: the caller then guards the block
+    /// sample by sample. When true, this is `process_block`, bit for bit.
+    pub fn process_block_within(&mut self, y: &[f64], v: &[f64], out: &mut [f64], max_abs: f64) -> bool {
+        let saved = self.clone();
+        self.process_block(y, v, out);
+        // `!(sum <= max_abs)` is also true for a NaN sum.
+        if !(crate::filter::abs_sum(y) + crate::filter::abs_sum(v) <= max_abs) {
+            *self = saved;
+            return false;
+        }
+        true
+    }
+
     /// The coefficients b (seconds).
     pub fn coefficients(&self) -> &[f64] {
         &self.b[..self.taps]
@@ -169,6 +190,36 @@ mod tests {
             a.process_block(&y[2..], &v[2..], &mut out[2..]);
             for k in 0..40 {
                 assert_eq!(out[k], s.step(y[k], v[k]), "taps {taps}, k {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn guarded_block_equals_block_or_leaves_the_state_alone() {
+        for taps in [1usize, 3, 6, 8, 9] {
+            let b: Vec<f64> = (0..taps).map(|i| 0.3 - 0.17 * i as f64).collect();
+            let y: Vec<f64> = (0..40).map(|k| (k as f64 * 0.3).sin()).collect();
+            let v: Vec<f64> = (0..40).map(|k| (k as f64 * 0.7).cos()).collect();
+            let (mut a, mut s) = (VelocityFir::new(&b).unwrap(), VelocityFir::new(&b).unwrap());
+            let (mut out, mut want) = (vec![0.0; 40], vec![0.0; 40]);
+            // Clean blocks run and equal the block form bit for bit.
+            for (lo, hi) in [(0, 3), (3, 21), (21, 40)] {
+                assert!(a.process_block_within(&y[lo..hi], &v[lo..hi], &mut out[lo..hi], 1e9), "taps {taps} block {lo}..{hi}");
+                s.process_block(&y[lo..hi], &v[lo..hi], &mut want[lo..hi]);
+            }
+            assert_eq!(out, want);
+            // A bad value anywhere (history part or kernel part), or values whose
+            // sum exceeds the bound: refused, state untouched.
+            for (pos, bad, bound) in [(0, f64::NAN, 1e9), (1, f64::INFINITY, 1e9), (25, 2e9, 1e9), (30, 0.5, 10.0)] {
+                let mut w = v.clone();
+                w[pos] = bad;
+                let mut c = a.clone();
+                let mut scratch = vec![0.0; 40];
+                assert!(!c.process_block_within(&y, &w, &mut scratch, bound), "taps {taps} pos {pos}");
+                let (mut o1, mut o2) = (vec![0.0; 40], vec![0.0; 40]);
+                c.process_block(&y, &v, &mut o1);
+                a.clone().process_block(&y, &v, &mut o2);
+                assert_eq!(o1, o2, "taps {taps}: state changed by a refused block");
             }
         }
     }
