@@ -104,6 +104,7 @@ impl Stage {
             Stage::LinearDelay(d) => d.process_block(x[0], out),
             Stage::PadeDelay(f) | Stage::LeadLag(f) => f.process_block(x[0], out),
             Stage::Velocity(f) => f.process_block(x[0], x[1], out),
+            Stage::StateSpaceCoeff(f) => f.process_block(x[0], x[1], x[2], x[3], out),
             Stage::Spike(inner, s) => {
                 inner.process_block(x, out);
                 for (o, &y) in out.iter_mut().zip(x[0]) {
@@ -130,6 +131,18 @@ impl Stage {
                     *o = self.step(&buf[..ni]);
                 }
             }
+        }
+    }
+
+    /// [`Stage::process_block`] with the input guard fused into the kernel,
+    /// for the kinds that have such a form (the velocity forms): true when it
+    /// ran and every input was within `max_abs`; false, with the state
+    /// unchanged and `out` scratch, when it did not prove that or the kind
+    /// has no fused form (the caller then guards the block itself).
+    pub fn process_block_within(&mut self, x: &[&[f64]], out: &mut [f64], max_abs: f64) -> bool {
+        match self {
+            Stage::Velocity(f) => f.process_block_within(x[0], x[1], out, max_abs),
+            _ => false,
         }
     }
 
