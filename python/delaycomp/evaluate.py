@@ -1,11 +1,9 @@
 """The offline test protocol of Chapter 5: predict causally, delay by t_d,
 compare with the undelayed signal; sweeps over predictors, delays and runs."""
 
-import ctypes
 import math
 import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -13,6 +11,7 @@ import numpy as np
 from . import metrics as M
 from . import predictors as P
 from .errors import DataError, DesignError
+from .threads import limit_blas_threads, single_thread_blas
 
 __all__ = [
     "warmup_frames",
@@ -149,11 +148,25 @@ class RunContext:
         self.fit = M.fit_smooth(run.t, run.y, n_sines=n_sines, poly_order=poly_order, refine=refine)
         self.spline = M.index_spline(run.y)
         self._wb = {}
+        self._rb = None
+        self._welch = {}
 
     def window_basis(self, start):
+        """The smooth fit's basis over samples ``start:`` (one full-run basis, a view
+        per window)."""
         if start not in self._wb:
-            self._wb[start] = M._WindowBasis(self.fit, self.run.t[start:])
+            if self._rb is None:
+                self._rb = M._RunBasis(self.fit, self.run.t)
+            self._wb[start] = self._rb.window(start)
         return self._wb[start]
+
+    def welch_reference(self, start, nperseg=512):
+        """The undelayed signal's Welch spectra over samples ``start:``, shared by every
+        predictor's :func:`metrics.frequency_error` at that window."""
+        key = (start, nperseg)
+        if key not in self._welch:
+            self._welch[key] = M._WelchReference(self.run.y[start:], self.run.frame_s, nperseg)
+        return self._welch[key]
 
 
 def _nan_record():
@@ -263,7 +276,7 @@ def evaluate_run(run, predictors=None, delays_frames=(3, 6, 12, 17), warmup_s=No
                 max_spike_ratio=sp.max_ratio,
             )
             if spectra:
-                rec["freq"] = M.frequency_error(yc_w, y_w, T)
+                rec["freq"] = ctx.welch_reference(w0).frequency_error(yc_w)
             out.append(rec)
             if on_result:
                 on_result(rec)
@@ -273,50 +286,18 @@ def evaluate_run(run, predictors=None, delays_frames=(3, 6, 12, 17), warmup_s=No
 # ---------------------------------------------------------------------------
 # sweeps
 # ---------------------------------------------------------------------------
-@contextmanager
 def _single_thread_blas():
-    """Run BLAS single-threaded inside (restored after): the small dense
-    solves here are several times faster without OpenBLAS threads, and the
-    sweep parallelizes over processes instead."""
-    fns = _openblas_fns()
-    if fns is None:
-        yield
-        return
-    get, set_ = fns
-    old = get()
-    set_(1)
-    try:
-        yield
-    finally:
-        set_(old)
-
-
-def _openblas_fns():
-    try:
-        with open("/proc/self/maps") as fh:
-            libs = {line.split()[-1] for line in fh if "openblas" in line.lower() and line.split()[-1].startswith("/")}
-    except OSError:
-        return None
-    for lib in sorted(libs):
-        try:
-            h = ctypes.CDLL(lib)
-        except OSError:
-            continue
-        for prefix in ("scipy_openblas", "openblas"):
-            for suffix in ("64_", ""):
-                g = getattr(h, f"{prefix}_get_num_threads{suffix}", None)
-                s = getattr(h, f"{prefix}_set_num_threads{suffix}", None)
-                if g is not None and s is not None:
-                    g.restype = ctypes.c_int
-                    s.argtypes = [ctypes.c_int]
-                    return g, s
-    return None
+    """Every BLAS pool (numpy's and scipy's OpenBLAS) single-threaded inside, restored
+    after: the small dense solves here are several times faster without OpenBLAS
+    threads, and the sweep parallelizes over processes instead
+    (:func:`delaycomp.threads.single_thread_blas`)."""
+    return single_thread_blas()
 
 
 def _worker_init():
-    fns = _openblas_fns()
-    if fns is not None:
-        fns[1](1)
+    """Initializer of a sweep's worker process: BLAS single-threaded for good, warnings
+    silenced (the records carry the failures)."""
+    limit_blas_threads(1)
     warnings.simplefilter("ignore")
 
 

@@ -17,12 +17,25 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
-import control
 import numpy as np
-from scipy.optimize import brentq, least_squares
 
 from ._validate import nonnegative, positive
 from .errors import DesignError
+
+
+# scipy.optimize (about a second to import on a loaded machine) is imported on first
+# use: the command line reads this module's tables when it builds its parser.
+def _brentq(*args, **kwargs):
+    from scipy.optimize import brentq
+
+    return brentq(*args, **kwargs)
+
+
+def _least_squares(*args, **kwargs):
+    from scipy.optimize import least_squares
+
+    return least_squares(*args, **kwargs)
+
 
 __all__ = [
     "EQUIVALENT_DELAY_LIMITS_S",
@@ -272,6 +285,8 @@ def vehicle_response(aircraft, delay_s=0.0, compensator="none", frame_s=1.0 / 60
             s = 1j * w
             return G(w) * d.k * (d.tau_n * s + 1) / (d.tau_d * s + 1)
     else:
+        import control
+
         from .statespace import reference_model_predictor
 
         p = reference_model_predictor(control.tf(list(num), list(den)), td, frame_s=T)
@@ -288,6 +303,8 @@ def vehicle_response(aircraft, delay_s=0.0, compensator="none", frame_s=1.0 / 60
 
 
 def _num_den(model):
+    import control  # here, not with the module: the command line reads this module's tables
+
     from .refmodels import RefModel
 
     if isinstance(model, RefModel):
@@ -446,7 +463,7 @@ def loes_fit(response, form="roll", band_rad_s=LOES_BAND_RAD_S, n_points=30):
     best = None
     for x0 in starts:
         x0 = np.clip(x0, np.asarray(lb) + 1e-9, np.asarray(ub) - 1e-9)
-        r = least_squares(resid, x0, bounds=(lb, ub), method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12,
+        r = _least_squares(resid, x0, bounds=(lb, ub), method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12,
                           gtol=1e-12, max_nfev=4000)
         if best is None or r.cost < best.cost:
             best = r
@@ -489,7 +506,7 @@ def _first_crossing(f, w):
     i = idx[0]
     if v[i] == 0:
         return float(w[i])
-    return float(brentq(lambda x: float(f(np.array([x]))[0]), w[i], w[i + 1], xtol=1e-13, rtol=1e-12))
+    return float(_brentq(lambda x: float(f(np.array([x]))[0]), w[i], w[i + 1], xtol=1e-13, rtol=1e-12))
 
 
 def bandwidth_phase_delay(response, w_max_rad_s=None):
@@ -525,7 +542,7 @@ def bandwidth_phase_delay(response, w_max_rad_s=None):
             a = np.degrees(np.angle(response(np.array([x]))[0]))
             a = a + 360.0 * round((ref - a) / 360.0)
             return a - target
-        return float(brentq(f, w[i - 1], w[i], xtol=1e-13, rtol=1e-12))
+        return float(_brentq(f, w[i - 1], w[i], xtol=1e-13, rtol=1e-12))
 
     w135 = refined(-135.0)
     w180 = refined(-180.0)
@@ -538,7 +555,7 @@ def bandwidth_phase_delay(response, w_max_rad_s=None):
         idx = np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
         if idx.size:
             i = idx[-1]
-            wbg = float(brentq(lambda x: float(gain(np.array([x]))[0]), wg[i], wg[i + 1], xtol=1e-13))
+            wbg = float(_brentq(lambda x: float(gain(np.array([x]))[0]), wg[i], wg[i + 1], xtol=1e-13))
         else:
             wbg = math.nan if v.size == 0 or v[-1] < 0 else float(w180)
         ph2 = float(response.phase_deg(np.array([2 * w180]))[0])

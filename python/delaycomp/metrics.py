@@ -3,11 +3,11 @@ the gain error index and effective prediction from smooth fits, least-squares
 time alignment, spikes (Sec. 4.1), frequency-domain gain and phase errors, and
 spectral summaries."""
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal as _signal
 from scipy.interpolate import CubicSpline
 from scipy.optimize import least_squares, minimize_scalar
 
@@ -147,13 +147,10 @@ class SmoothFit:
         q = self.poly_order + 1
         out = np.empty((s.size, c.size))
         sigma = -s / self.t_half_s
-        # p(tau - sigma') with sigma' = s / t_half: new_i = sum_{j>=i} p_j C(j,i) (-s/h)^(j-i)
+        # p(tau - sigma') with sigma' = s / t_half: new_i = sum_{j>=i} p_j C(j,i) (-s/h)^(j-i),
+        # i.e. new = V(sigma) K with K[k, i] = c[i + k] C(i + k, i) (zero past the order)
         pw = sigma[:, None] ** np.arange(q)[None, :]
-        for i in range(q):
-            acc = np.zeros(s.size)
-            for j in range(i, q):
-                acc += c[j] * math.comb(j, i) * pw[:, j - i]
-            out[:, i] = acc
+        out[:, :q] = pw @ _binomial_shift(c[:q])
         a = c[q::2]
         b = c[q + 1::2]
         ws = s[:, None] * self.w_rad_s[None, :]
@@ -162,6 +159,17 @@ class SmoothFit:
         out[:, q::2] = a * cw + b * sw
         out[:, q + 1::2] = b * cw - a * sw
         return out[0] if np.ndim(shift_s) == 0 else out
+
+
+def _binomial_shift(p):
+    """``K[k, i] = p[i + k] C(i + k, i)`` (0 where ``i + k`` is past the order): the
+    polynomial part of :meth:`SmoothFit.shifted_coef` as one matrix product."""
+    q = p.size
+    K = np.zeros((q, q))
+    for k in range(q):
+        for i in range(q - k):
+            K[k, i] = p[i + k] * math.comb(i + k, i)
+    return K
 
 
 def _basis(t, w, order, t_mid, t_half):
@@ -262,17 +270,28 @@ def fit_smooth(t_s, x, n_sines=13, poly_order=4, refine=True, f_max_hz=None):
     q = poly_order + 1
     if refine and w.size:
         tp = t - t_mid
+        # MINPACK asks for the Jacobian at the point it has just evaluated: the basis
+        # (its sines and cosines, most of the cost) is kept from that evaluation. The
+        # values are those of a fresh computation, so the iterates are unchanged.
+        last = {}
+
+        def basis_at(ww):
+            key = ww.tobytes()
+            if last.get("key") != key:
+                last["key"] = key
+                last["B"] = _basis(t, ww, poly_order, t_mid, t_half)
+            return last["B"]
 
         def resid(p):
-            return _basis(t, p[:w.size], poly_order, t_mid, t_half) @ p[w.size:] - x
+            return basis_at(p[:w.size]) @ p[w.size:] - x
 
         def jac(p):
             ww = p[:w.size]
             cc = p[w.size:]
-            Bm = _basis(t, ww, poly_order, t_mid, t_half)
+            Bm = basis_at(ww)
             a, b = cc[q::2], cc[q + 1::2]
-            wt = tp[:, None] * ww[None, :]
-            Jw = tp[:, None] * (a * np.cos(wt) - b * np.sin(wt))
+            # d/dw_k of a_k sin(w_k t') + b_k cos(w_k t'): the basis holds sin and cos(w t')
+            Jw = tp[:, None] * (a * Bm[:, q + 1::2] - b * Bm[:, q::2])
             return np.hstack([Jw, Bm])
 
         sol = least_squares(resid, np.concatenate([w, c]), jac=jac, method="lm", max_nfev=30, xtol=1e-10)
@@ -318,14 +337,63 @@ class FitShift:
 
 
 class _WindowBasis:
-    """Precomputed basis of a SmoothFit over one evaluation window: QR for the
-    linear refit and the Gram matrix for shift costs."""
+    """Precomputed basis of a SmoothFit over one evaluation window: the Gram matrix
+    ``G = B^T B`` (for the shift costs) and its Cholesky factor, for the linear refit.
 
-    def __init__(self, fit, t_window):
+    The refit solves the normal equations and corrects once with the residual
+    (corrected semi-normal equations, Bjorck, *Numerical Methods for Least Squares
+    Problems*, Sec. 2.5.4), which is as accurate as a QR solve for the well-conditioned
+    bases of a smooth fit (condition numbers below about 10^3) and lets a sweep derive
+    every window's G from one full-run basis (:class:`_RunBasis`) instead of a QR per
+    delay. Rank-deficient bases fall back to ``numpy.linalg.lstsq``.
+    """
+
+    def __init__(self, fit, t_window, B=None, G=None):
+        from scipy.linalg import LinAlgError, cho_factor
+
         self.fit = fit
-        self.B = fit.basis(t_window)
-        self.Q, self.R = np.linalg.qr(self.B)
+        self.B = fit.basis(t_window) if B is None else B
+        self.G = self.B.T @ self.B if G is None else G
+        self._cho = None
+        d = np.diag(self.G)
+        if d.size and np.all(d > 0):
+            try:
+                cho = cho_factor(self.G, check_finite=False)
+                r = np.abs(np.diag(cho[0]))
+                if r.min() > 1e-6 * r.max():
+                    self._cho = cho
+            except LinAlgError:
+                pass
+
+    def lstsq(self, y):
+        """``(coef, E)``: the least-squares coefficients of ``y`` in the basis and the
+        residual sum of squares ``|y - B coef|^2``."""
+        if self._cho is None:
+            coef = np.linalg.lstsq(self.B, y, rcond=None)[0]
+        else:
+            from scipy.linalg import cho_solve
+
+            coef = cho_solve(self._cho, self.B.T @ y, check_finite=False)
+            r = y - self.B @ coef
+            coef = coef + cho_solve(self._cho, self.B.T @ r, check_finite=False)
+        r = y - self.B @ coef
+        return coef, float(r @ r)
+
+
+class _RunBasis:
+    """A SmoothFit's basis over a whole run, from which the window bases of every delay
+    (the samples from a warm-up index on) are views, their Gram matrices the full one
+    minus the rows before the window."""
+
+    def __init__(self, fit, t_s):
+        self.fit = fit
+        self.B = fit.basis(t_s)
         self.G = self.B.T @ self.B
+
+    def window(self, start):
+        """The :class:`_WindowBasis` of samples ``start:``."""
+        head = self.B[:start]
+        return _WindowBasis(self.fit, None, B=self.B[start:], G=self.G - head.T @ head)
 
 
 def fit_shift(fit_y, t_s, y_c, s_min_s, s_max_s, step_s, _wb=None):
@@ -350,13 +418,8 @@ def fit_shift(fit_y, t_s, y_c, s_min_s, s_max_s, step_s, _wb=None):
         t, yc = t[ok], yc[ok]
         _wb = None
     wb = _wb if _wb is not None else _WindowBasis(fit_y, t)
-    qty = wb.Q.T @ yc
-    coef = np.linalg.solve(wb.R, qty) if np.all(np.abs(np.diag(wb.R)) > 1e-12 * np.abs(wb.R).max()) else np.linalg.lstsq(wb.B, yc, rcond=None)[0]
-    gei = max(float(yc @ yc - qty @ qty), 0.0)
-    if gei < 1e-9 * float(yc @ yc):
-        # cancellation floor of ||y||^2 - ||Q^T y||^2: compute directly
-        r = yc - wb.B @ coef
-        gei = float(r @ r)
+    coef, gei = wb.lstsq(yc)
+
     def costs(grid):
         D = coef[None, :] - fit_y.shifted_coef(grid)
         return np.sum((D @ wb.G) * D, axis=1)
@@ -453,12 +516,7 @@ def time_alignment(y_c, y, delay_frames, start, stop=None, search_frames=5, spli
     fin = np.isfinite(target)
     allfin = bool(fin.all()) and bool(np.all(np.isfinite(yy)))
     ms = np.arange(lo_m, hi_m + 1)
-    costs = np.empty(ms.size)
-    for j, m in enumerate(ms):
-        d = target - yy[i0 - m:i1 - m]
-        if not allfin:
-            d = d[np.isfinite(d)]
-        costs[j] = d @ d
+    costs = _shift_costs(target, yy, i0, i1, ms, allfin)
     k = int(np.argmin(costs))
     if spline is None:
         spline = index_spline(yy)
@@ -467,8 +525,7 @@ def time_alignment(y_c, y, delay_frames, start, stop=None, search_frames=5, spli
     if allfin:
         # exact minimum of the spline cost on the two frames around m0: on each
         # one the cost is a degree-6 polynomial in the fractional shift
-        for m in (m0 - 1, m0):
-            u, c = _spline_cost_min(spline.c, target, i0, i1, m)
+        for m, (u, c) in zip((m0 - 1, m0), _spline_cost_mins(spline.c, target, i0, i1, (m0 - 1, m0))):
             if c < best[1]:
                 best = (m + 1.0 - u, c)
     else:
@@ -485,26 +542,100 @@ def time_alignment(y_c, y, delay_frames, start, stop=None, search_frames=5, spli
     return Alignment(best[0], best[1], int(i1 - i0))
 
 
+def _shift_costs(target, yy, i0, i1, ms, allfin):
+    """``sum_i (target_i - yy[i - m])^2`` over ``i0 <= i < i1`` for every whole shift m
+    of ``ms`` (ascending, consecutive).
+
+    With finite data, all shifts at once: ``|t|^2 - 2 t.y_m + |y_m|^2``, the cross terms
+    by one ``np.correlate`` and the window energies by a running sum. That form loses
+    digits to cancellation where the cost is small against ``|t|^2``, so it only
+    locates the minimum; the best shift and its neighbours are then recomputed as sums
+    of squared differences, the same numbers as a shift-at-a-time loop gives.
+    """
+    costs = np.empty(ms.size)
+    if not allfin:
+        for j, m in enumerate(ms):
+            d = target - yy[i0 - m:i1 - m]
+            d = d[np.isfinite(d)]
+            costs[j] = d @ d
+        return costs
+    L = i1 - i0
+    lo, hi = int(ms[0]), int(ms[-1])
+    # correlate(seg, t, 'valid')[j] = sum_i seg[j + i] t_i, with seg[j + i] = yy[i0 - (hi - j) + i]
+    cross = np.correlate(yy[i0 - hi:i1 - lo], target, "valid")[::-1]
+    sq = np.concatenate(([0.0], np.cumsum(yy * yy)))
+    start = i0 - ms
+    costs[:] = float(target @ target) - 2.0 * cross + (sq[start + L] - sq[start])
+    k = int(np.argmin(costs))
+    exact = np.full(ms.size, np.inf)
+    for j in range(max(k - 1, 0), min(k + 2, ms.size)):
+        d = target - yy[i0 - ms[j]:i1 - ms[j]]
+        exact[j] = d @ d
+    return exact
+
+
 def _spline_cost_min(c, target, i0, i1, m):
     """min over u in [0, 1] of sum_i (target_i - Y(i - m - 1 + u))^2 with Y the
     cubic spline of coefficients ``c`` (scipy's PPoly layout, highest power
     first); i.e. the shift s = m + 1 - u. Returns ``(u, cost)``."""
-    j = np.arange(i0, i1) - m - 1
-    a3, a2, a1, a0 = c[0, j], c[1, j], c[2, j], c[3, j]
-    B = np.vstack([target - a0, -a1, -a2, -a3])  # residual = sum_p B_p u^p
-    G = B @ B.T
-    poly = np.zeros(7)
-    for p_ in range(4):
-        for q in range(4):
-            poly[p_ + q] += G[p_, q]
-    der = np.polynomial.polynomial.polyder(poly)
-    cand = [0.0, 1.0]
-    for r in np.polynomial.polynomial.polyroots(der):
-        if abs(r.imag) < 1e-9 and 0.0 < r.real < 1.0:
-            cand.append(float(r.real))
-    vals = np.polynomial.polynomial.polyval(np.array(cand), poly)
-    i = int(np.argmin(vals))
-    return cand[i], float(max(vals[i], 0.0))
+    return _spline_cost_mins(c, target, i0, i1, (m,))[0]
+
+
+def _spline_cost_mins(c, target, i0, i1, ms):
+    """:func:`_spline_cost_min` for each shift of ``ms``.
+
+    The cost on an interval is ``sum_p sum_q G_pq u^(p+q)`` (degree 6); its minimum on
+    [0, 1] is at an end or a real root of the derivative. The roots of every interval
+    come from one batched eigenvalue call on the companion matrices that
+    ``numpy.polynomial.polynomial.polyroots`` builds, and the small polynomial
+    arithmetic runs on Python floats (the same IEEE operations in the same order as
+    ``polyder``/``polyval``; numpy's per-call overhead was most of this function's time).
+    """
+    L = i1 - i0
+    polys = []
+    for m in ms:
+        j0 = i0 - m - 1
+        # the intervals j = i - m - 1 are consecutive: slices, not a gather
+        a3, a2, a1, a0 = c[0, j0:j0 + L], c[1, j0:j0 + L], c[2, j0:j0 + L], c[3, j0:j0 + L]
+        B = np.vstack([target - a0, -a1, -a2, -a3])  # residual = sum_p B_p u^p
+        G = (B @ B.T).tolist()
+        poly = [0.0] * 7
+        for p_ in range(4):
+            for q in range(4):
+                poly[p_ + q] += G[p_][q]
+        polys.append(poly)
+    ders = [[j * poly[j] for j in range(1, 7)] for poly in polys]
+    roots = [None] * len(polys)
+    batch = [i for i, d in enumerate(ders) if d[-1] != 0.0]
+    if batch:
+        comp = np.zeros((len(batch), 5, 5))
+        for b, i in enumerate(batch):
+            d = ders[i]
+            # polycompanion: ones on the subdiagonal, -d[:-1] / d[-1] in the last column
+            comp[b, 1:, :-1] = np.eye(4)
+            comp[b, :, -1] -= np.array(d[:-1]) / d[-1]
+        for i, r in zip(batch, np.linalg.eigvals(comp)):
+            r.sort()
+            roots[i] = r
+    out = []
+    for poly, der, rts in zip(polys, ders, roots):
+        if rts is None:
+            rts = np.polynomial.polynomial.polyroots(der)
+        cand = [0.0, 1.0]
+        for r in rts.tolist():
+            r = complex(r)
+            if abs(r.imag) < 1e-9 and 0.0 < r.real < 1.0:
+                cand.append(float(r.real))
+        best = None
+        for u in cand:
+            # Horner, as polyval: v = poly[-1] + u*0, then v = poly[-i] + v*u
+            v = poly[6] + u * 0.0
+            for i in range(5, -1, -1):
+                v = poly[i] + v * u
+            if best is None or v < best[1]:
+                best = (u, v)
+        out.append((best[0], float(max(best[1], 0.0))))
+    return out
 
 
 def index_spline(y):
@@ -662,7 +793,7 @@ def _welch(signals, frame_s, nperseg):
     step = nper - nper // 2
     nseg = 1 + (n - nper) // step
     idx = np.arange(nper)[None, :] + step * np.arange(nseg)[:, None]
-    win = _signal.get_window("hann", nper)
+    win = _hann(nper)
     # least-squares line per segment, in closed form (x centred)
     x = np.arange(nper) - (nper - 1) / 2.0
     sxx = float(x @ x)
@@ -675,6 +806,16 @@ def _welch(signals, frame_s, nperseg):
         out.append(np.fft.rfft(seg * win, axis=1) * scale)
     f = np.fft.rfftfreq(nper, frame_s)
     return f, out
+
+
+@functools.lru_cache(maxsize=8)
+def _hann(nper):
+    # scipy.signal imported here, not with the module: it costs the CLI's start-up
+    from scipy import signal
+
+    w = signal.get_window("hann", nper)
+    w.setflags(write=False)
+    return w
 
 
 def _density(X, Y, nper):
@@ -706,10 +847,31 @@ def frequency_error(y_c, y, frame_s, nperseg=512):
     FrequencyError
     """
     yc, yy = _pair(y_c, y)
-    yc, yy = _clean(yc), _clean(yy)
-    nper = int(min(nperseg, yy.size))
-    f, (Y, C) = _welch([yy, yc], frame_s, nper)
-    pyy = _density(Y, Y, nper).real
+    return _WelchReference(yy, frame_s, nperseg).frequency_error(yc)
+
+
+class _WelchReference:
+    """The undelayed signal's Welch segment spectra and density over one window, for
+    :func:`frequency_error` of many compensated signals against the same ``y`` (a sweep
+    computes them once per run and delay instead of once per predictor)."""
+
+    def __init__(self, y, frame_s, nperseg=512):
+        yy = _clean(np.asarray(y, dtype=float).reshape(-1))
+        self.n = yy.size
+        self.frame_s = frame_s
+        self.nper = int(min(nperseg, yy.size))
+        self.f, (self.Y,) = _welch([yy], frame_s, self.nper)
+        self.pyy = _density(self.Y, self.Y, self.nper).real
+
+    def frequency_error(self, y_c):
+        yc = _clean(np.asarray(y_c, dtype=float).reshape(-1))
+        if yc.size != self.n:
+            raise DataError(f"y_c and y must have the same length, got {yc.size} and {self.n}")
+        return _frequency_error_of(self.f, self.Y, self.pyy, yc, self.frame_s, self.nper)
+
+
+def _frequency_error_of(f, Y, pyy, yc, frame_s, nper):
+    _, (C,) = _welch([yc], frame_s, nper)
     pcc = _density(C, C, nper).real
     pyc = _density(Y, C, nper)
     with np.errstate(divide="ignore", invalid="ignore"):

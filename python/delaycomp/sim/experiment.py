@@ -15,9 +15,9 @@ from .._validate import nonnegative, positive
 from ..errors import DesignError
 from ..mcfarland import sinusoidal_filter
 from .aircraft import AIRCRAFT, JSBSimAircraft
-from .lti_aircraft import eq_2_11
 from .loop import VisualPath, fly
-from .pilot import crossover_pilot, report_pilot, tune_crossover
+# lti_aircraft and pilot (python-control, scipy.signal) are imported where used: the
+# command line reads COMPENSATORS from here without them
 from .tasks import make_task
 
 __all__ = [
@@ -106,6 +106,8 @@ class SimSetup:
     def aircraft_model(self, seed=0, turbulence=None):
         """A fresh (not started) aircraft for this setup."""
         if self.is_lti:
+            from .lti_aircraft import eq_2_11
+
             return eq_2_11(self.frame_s)
         return JSBSimAircraft(self.aircraft, frame_s=self.frame_s, substeps=self.substeps, turbulence=turbulence,
                               seed=int(seed))
@@ -136,6 +138,8 @@ class Prepared:
 
     def pilot(self, axis, rng=None, remnant=True):
         """The pilot of ``axis`` (task pilot with remnant, or the regulator without)."""
+        from .pilot import crossover_pilot, report_pilot
+
         s = self.setup
         p = dict(self.pilot_params[axis])
         rem = {"remnant_ratio": s.remnant_ratio if remnant else 0.0, "rng": rng}
@@ -164,6 +168,8 @@ def prepare(setup=None):
     setup = setup or SimSetup()
     plant, resp, params, ident = {}, {}, {}, {}
     import control
+
+    from .pilot import tune_crossover
 
     if setup.is_lti:
         ac = setup.aircraft_model()
