@@ -150,6 +150,14 @@ class RunContext:
         self._wb = {}
         self._rb = None
         self._welch = {}
+        self._md = None
+
+    @property
+    def spike_reference(self):
+        """``md(k)`` of Eq. (4.1) for the run's y (shared by every prediction)."""
+        if self._md is None:
+            self._md = M._spike_reference(self.run.y, "running")
+        return self._md
 
     def window_basis(self, start):
         """The smooth fit's basis over samples ``start:`` (one full-run basis, a view
@@ -260,7 +268,7 @@ def evaluate_run(run, predictors=None, delays_frames=(3, 6, 12, 17), warmup_s=No
             E = M.error_index(yc_w, y_w)
             p_fit, fs = M.effective_prediction_fit(run.t[w0:], yc_w, ctx.fit, n * T, T, _wb=wb)
             al = M.time_alignment(y_c, y, n, w0, spline=ctx.spline)
-            sp = M.spikes(y_p, y, mu=spike_mu, start=max(w0 - n, 0))
+            sp = M.spikes(y_p, y, mu=spike_mu, start=max(w0 - n, 0), _md=ctx.spike_reference)
             nfin = int(np.count_nonzero(np.isfinite(yc_w - y_w)))
             rec.update(
                 gain_error_index=E,

@@ -164,12 +164,19 @@ class SmoothFit:
 def _binomial_shift(p):
     """``K[k, i] = p[i + k] C(i + k, i)`` (0 where ``i + k`` is past the order): the
     polynomial part of :meth:`SmoothFit.shifted_coef` as one matrix product."""
-    q = p.size
-    K = np.zeros((q, q))
-    for k in range(q):
-        for i in range(q - k):
-            K[k, i] = p[i + k] * math.comb(i + k, i)
-    return K
+    idx, table = _binomial_table(p.size)
+    return np.concatenate((p, np.zeros(p.size)))[idx] * table
+
+
+@functools.lru_cache(maxsize=16)
+def _binomial_table(q):
+    # index i + k into p padded with zeros, and C(i + k, i) (0 past the order)
+    k, i = np.indices((q, q))
+    table = np.array([[math.comb(a + b, a) if a + b < q else 0 for a in range(q)] for b in range(q)], dtype=float)
+    idx = k + i
+    idx.setflags(write=False)
+    table.setflags(write=False)
+    return idx, table
 
 
 def _basis(t, w, order, t_mid, t_half):
@@ -355,6 +362,7 @@ class _WindowBasis:
         self.B = fit.basis(t_window) if B is None else B
         self.G = self.B.T @ self.B if G is None else G
         self._cho = None
+        self._grids = {}
         d = np.diag(self.G)
         if d.size and np.all(d > 0):
             try:
@@ -378,6 +386,35 @@ class _WindowBasis:
             coef = coef + cho_solve(self._cho, self.B.T @ r, check_finite=False)
         r = y - self.B @ coef
         return coef, float(r @ r)
+
+
+    def shift_grids(self, fit, s_min_s, s_max_s, step_s):
+        """The :class:`_ShiftGrids` of ``fit`` for this search range (kept)."""
+        key = (id(fit), float(s_min_s), float(s_max_s), float(step_s))
+        if key not in self._grids:
+            self._grids[key] = _ShiftGrids(fit, s_min_s, s_max_s, step_s)
+        return self._grids[key]
+
+
+class _ShiftGrids:
+    """The shift grids of :func:`fit_shift` (coarse at 10 steps; fine at one step within a
+    coarse step of a coarse point) with the reference fit's shifted coefficients on them,
+    computed once per fit and search range."""
+
+    def __init__(self, fit, s_min_s, s_max_s, step_s):
+        self.fit = fit
+        self.step_s = step_s
+        self.coarse = np.arange(s_min_s, s_max_s + 5 * step_s, 10 * step_s)
+        self.coarse_coef = fit.shifted_coef(self.coarse)
+        self._fine = {}
+
+    def fine(self, kc):
+        """``(grid, shifted coefficients)`` of the fine grid around coarse point ``kc``."""
+        if kc not in self._fine:
+            c, h = self.coarse[kc], self.step_s
+            grid = np.arange(c - 10 * h, c + 10.5 * h, h)
+            self._fine[kc] = (grid, self.fit.shifted_coef(grid))
+        return self._fine[kc]
 
 
 class _RunBasis:
@@ -420,15 +457,17 @@ def fit_shift(fit_y, t_s, y_c, s_min_s, s_max_s, step_s, _wb=None):
     wb = _wb if _wb is not None else _WindowBasis(fit_y, t)
     coef, gei = wb.lstsq(yc)
 
-    def costs(grid):
-        D = coef[None, :] - fit_y.shifted_coef(grid)
+    def costs(shifted):
+        D = coef[None, :] - shifted
         return np.sum((D @ wb.G) * D, axis=1)
 
-    # coarse grid at 10 steps, then the fine grid within one coarse step of its minimum
-    coarse = np.arange(s_min_s, s_max_s + 5 * step_s, 10 * step_s)
-    kc = int(np.argmin(costs(coarse)))
-    grid = np.arange(coarse[kc] - 10 * step_s, coarse[kc] + 10.5 * step_s, step_s)
-    cost = costs(grid)
+    # coarse grid at 10 steps, then the fine grid within one coarse step of its minimum;
+    # the grids and their shifted coefficients depend on the fit and the delay only, so a
+    # window basis shared by a delay's predictors keeps them (_ShiftGrids)
+    grids = wb.shift_grids(fit_y, s_min_s, s_max_s, step_s) if _wb is not None else _ShiftGrids(fit_y, s_min_s, s_max_s, step_s)
+    kc = int(np.argmin(costs(grids.coarse_coef)))
+    grid, fine_coef = grids.fine(kc)
+    cost = costs(fine_coef)
     k = int(np.argmin(cost))
     s = float(grid[k])
     if 0 < k < grid.size - 1:
@@ -684,27 +723,32 @@ class SpikeStats:
     mean_excess: float
 
 
-def spike_ratio(y_p, y, reference="running"):
+def _spike_reference(yy, reference):
+    """``md(k)`` of Eq. (4.1) for the undelayed signal ``yy``: the same for every
+    prediction of it (a sweep computes it once per run)."""
+    dy = np.abs(np.diff(yy, prepend=yy[:1]))
+    dy = np.where(np.isfinite(dy), dy, 0.0)
+    if reference == "running":
+        return np.maximum.accumulate(dy)
+    if reference == "global":
+        return np.full(dy.shape, dy.max())
+    raise DesignError(f"reference must be 'running' or 'global', got {reference!r}")
+
+
+def spike_ratio(y_p, y, reference="running", _md=None):
     """``r_d(k) = |y_p(k) - y_p(k-1)| / md(k)``, Eq. (4.1), with
     ``md(k) = max_{i<=k} |y(i) - y(i-1)|`` (``reference='running'``, as in
     Eq. (4.1)) or the maximum over the whole record (``'global'``).
     ``r_d(0) = 0``; frames where md is 0 get 0 (no motion yet)."""
     yp, yy = _pair(y_p, y, ("y_p", "y"))
     dp = np.abs(np.diff(yp, prepend=yp[:1]))
-    dy = np.abs(np.diff(yy, prepend=yy[:1]))
-    dy = np.where(np.isfinite(dy), dy, 0.0)
-    if reference == "running":
-        md = np.maximum.accumulate(dy)
-    elif reference == "global":
-        md = np.full(dy.shape, dy.max())
-    else:
-        raise DesignError(f"reference must be 'running' or 'global', got {reference!r}")
+    md = _spike_reference(yy, reference) if _md is None else _md
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(md > 0, dp / md, 0.0)
     return np.where(np.isfinite(r), r, 0.0)
 
 
-def spikes(y_p, y, mu=2.5, start=0, stop=None, reference="running"):
+def spikes(y_p, y, mu=2.5, start=0, stop=None, reference="running", _md=None):
     """Count and size the spikes of a prediction ``y_p`` of ``y`` (Sec. 4.1):
     frames ``start <= k < stop`` where ``r_d = |dy_p| / md >= mu``, Eq. (4.1).
 
@@ -715,7 +759,7 @@ def spikes(y_p, y, mu=2.5, start=0, stop=None, reference="running"):
     mu = float(mu)
     if not mu > 0:
         raise DesignError(f"mu must be > 0, got {mu!r}")
-    r = spike_ratio(y_p, y, reference)[int(start):stop]
+    r = spike_ratio(y_p, y, reference, _md=_md)[int(start):stop]
     hit = r >= mu
     count = int(hit.sum())
     events = int(np.count_nonzero(np.diff(np.concatenate(([0], hit.astype(np.int8)))) == 1))

@@ -241,6 +241,12 @@ def sobiski_cardullo(plant, delay_s, frame_s=None, method="expm"):
 # ---------------------------------------------------------------- reference models
 
 
+def _trim_leading_zeros(x):
+    # np.trim_zeros(x, "f"), without its per-call overhead (a design calls this 12 times)
+    nz = np.flatnonzero(x)
+    return x[nz[0]:] if nz.size else x[:0]
+
+
 def _num_den(model):
     """(num, den, name, bandwidth) of a reference model: RefModel, name, path, TF, SS,
     or (num, den); den made monic, highest power first."""
@@ -265,8 +271,8 @@ def _num_den(model):
     else:
         raise DesignError(f"model must be a RefModel, name, file, control.TransferFunction or (num, den), "
                           f"got {type(model).__name__}")
-    num = np.trim_zeros(np.atleast_1d(np.asarray(num, float)), "f")
-    den = np.trim_zeros(np.atleast_1d(np.asarray(den, float)), "f")
+    num = _trim_leading_zeros(np.atleast_1d(np.asarray(num, float)))
+    den = _trim_leading_zeros(np.atleast_1d(np.asarray(den, float)))
     if den.size < 2 or num.size == 0 or not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise DesignError(f"model: need a finite num and a den of degree >= 1, got {num.tolist()}, {den.tolist()}")
     if num.size >= den.size:
