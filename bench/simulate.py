@@ -21,8 +21,15 @@ OpenBLAS worker spinning after a scipy call, is counted against the configuratio
 run it overlaps, and the CPU of threads other than the main one is printed). The
 configurations are run interleaved, ``--repeat`` rounds after one warm-up round that is
 not counted; the table gives the median (and the fastest) round, and the overhead as the
-median over rounds of the ratio to the same round's bare run. Goal: the loop adds no more
-than 25 % over bare JSBSim stepping.
+median over rounds of the ratio to the same round's bare run. Goal (issue 13): the loop
+adds no more than 25 % over bare JSBSim stepping, for every compensator.
+
+The parts of a frame are then timed alone, and their sum (the slowest observe and visual
+path, both pilots, the writes, ``fly()``'s own lines and ``history()`` per frame) is set
+beside the measured overhead per frame. ``fly()``'s own lines are timed by flying the
+same task with stand-ins for the aircraft, pilots and visual path that return constants
+(so the figure includes those trivial calls: an upper bound); ``history()`` on a real
+run's log, divided by its frames. No verdict from ``--quick`` (10-s runs).
 
 Usage: ``.venv/bin/python bench/simulate.py [--quick] [--repeat N]``
 """
@@ -31,6 +38,8 @@ import argparse
 import statistics
 import sys
 import time
+
+from _common import load_line, verdict
 
 SEED = 1
 DELAY_FRAMES = 12
@@ -136,7 +145,84 @@ def components(prep, n=20000):
                                                       reference_model=prep.reference_model("roll")),
                        frame_s=1 / 60)
         out[f"visual path, {c}"] = t(v.step, 0.1, 0.2, 0.3, 0.0)
+    frames = max(n // 10, 600)
+    out["fly() own lines (stand-ins)"] = fly_own(prep, frames)
+    out["history(), per frame"] = history_cost(prep, frames)
     return out
+
+
+class _StandIn:
+    """An aircraft, pilot and visual path in one that return constants: flying it times
+    fly()'s own lines (its loop, logging and result assembly)."""
+
+    frame_s = 1 / 60
+    trim = {"phi_rad": 0.0, "theta_rad": 0.0}
+    needs_dy = True
+    needs_ddy = True
+    delay_frames = 0
+    mean_delay_s = 0.0
+    _frac = ()
+
+    def __init__(self, frames):
+        self.frames = frames
+
+    def start(self):
+        return self
+
+    def reset(self):
+        pass
+
+    def describe(self):
+        return {}
+
+    def lateral(self):
+        return 0.0, 0.0
+
+    def ddy_now(self, axis):
+        return 0.0
+
+    def frame_functions(self, axis, rate=True, accel=False):
+        o = (0.0, 0.0, 0.0, 0.0) if accel else (0.0, 0.0, 0.0)
+        return (lambda: o), (lambda u, u_other: 0.0)
+
+    def step(self, *args):
+        return 0.0
+
+    def history(self):
+        import numpy as np
+
+        z = np.zeros(self.frames)
+        return {"roll": (z, z, z), "pitch": (z, z, z)}
+
+
+def fly_own(prep, frames, repeat=5):
+    """CPU us per frame of fly() with every callee a stand-in (see :class:`_StandIn`)."""
+    from delaycomp.sim.loop import fly
+    from delaycomp.sim.tasks import make_task
+
+    task = make_task("roll-tracking", duration_s=frames / 60)
+    s = _StandIn(int(round(task.duration_s * 60)))
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.process_time()
+        fly(s, task, s, regulator=s, visual=s)
+        best = min(best, time.process_time() - t0)
+    return best / s.frames * 1e6
+
+
+def history_cost(prep, frames, repeat=5):
+    """CPU us per frame of JSBSimAircraft.history() on a log of ``frames`` frames."""
+    ac = _aircraft(prep)
+    observe, act = ac.frame_functions("roll", accel=True)
+    for _ in range(frames):
+        observe()
+        act(0.0, 0.0)
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.process_time()
+        ac.history()
+        best = min(best, time.process_time() - t0)
+    return best / frames * 1e6
 
 
 def main(argv=None):
@@ -149,6 +235,9 @@ def main(argv=None):
     from delaycomp.sim.experiment import SimSetup, prepare
     from delaycomp.sim.tasks import make_task
 
+    print("goal: simulation loop overhead <= 25 % over bare JSBSim stepping, for every compensator; baseline: "
+          "bare JSBSim, the same frames, interleaved")
+    print(load_line() + " (at start)")
     dur = 10.0 if args.quick else 45.0
     reps = args.repeat or (3 if args.quick else 7)
     prep = prepare(SimSetup())
@@ -196,11 +285,15 @@ def main(argv=None):
         print(f"  {k:<28} {v:7.2f}")
     own = parts["observe, 8 reads + y', y''"] + parts["2 control writes"] + parts["pilot step with remnant"]
     own += parts["regulator step"] + max(v for k, v in parts.items() if k.startswith("visual"))
-    print(f"  python per frame (slowest observe and visual path, pilots, writes): {own:.2f} us = "
-          f"{100 * own / (2 * parts['fdm.run() (x2 per frame)']):.0f} % of 2 fdm.run()")
+    own += parts["fly() own lines (stand-ins)"] + parts["history(), per frame"]
+    measured = max(statistics.median(v) for k, v in times.items() if k.startswith("loop")) - base
+    print(f"  sum of parts (slowest observe and visual path, pilots, writes, fly() own lines, history()): "
+          f"{own:.2f} us = {100 * own / (2 * parts['fdm.run() (x2 per frame)']):.0f} % of 2 fdm.run(); "
+          f"measured overhead of the slowest loop {measured / frames * 1e6:.2f} us per frame")
     worst = max(v for k, v in over.items() if k.startswith("loop"))
-    print(f"goal (loop <= bare + 25 %, median of the per-round ratios): {'met' if worst <= 0.25 else 'NOT met'} "
-          f"(worst {100 * worst:+.0f} %)")
+    print(load_line() + " (at end)")
+    print(f"goal (every compensator's loop <= bare + 25 %, median of the per-round ratios): "
+          f"{verdict(worst <= 0.25, quick=args.quick)} (worst {100 * worst:+.0f} %)")
     return 0
 
 
