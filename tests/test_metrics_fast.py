@@ -127,3 +127,16 @@ def test_evaluate_keeps_its_thread_helpers():
     assert callable(E._worker_init)
     with E._single_thread_blas():
         assert all(n == 1 for _, api, n in threads.blas_pools() if api == "openblas")
+
+
+def test_welch_segments_kept_across_signals_equal_the_welch_path():
+    # The reference keeps the segment indices, window and detrend abscissa after its
+    # first signal; every later signal must give _welch's numbers bit for bit.
+    t, y = _signal(1700)
+    ref = M._WelchReference(y, 1 / 60)
+    for shift, g in ((3, 1.0), (7, 0.9), (12, 1.3)):
+        yc = np.roll(y, shift) * g
+        a = ref.frequency_error(yc)
+        b = M._frequency_error_of(ref.f, ref.Y, ref.pyy, yc, 1 / 60, ref.nper)
+        for k in ("f_hz", "gain", "phase_deg", "coherence"):
+            assert np.array_equal(getattr(a, k), getattr(b, k)), (shift, k)

@@ -906,16 +906,48 @@ class _WelchReference:
         self.nper = int(min(nperseg, yy.size))
         self.f, (self.Y,) = _welch([yy], frame_s, self.nper)
         self.pyy = _density(self.Y, self.Y, self.nper).real
+        self._seg = None
 
     def frequency_error(self, y_c):
         yc = _clean(np.asarray(y_c, dtype=float).reshape(-1))
         if yc.size != self.n:
             raise DataError(f"y_c and y must have the same length, got {yc.size} and {self.n}")
-        return _frequency_error_of(self.f, self.Y, self.pyy, yc, self.frame_s, self.nper)
+        if self._seg is None:
+            self._seg = _WelchSegments(self.n, self.frame_s, self.nper)
+        C = self._seg.spectra(yc)
+        return _frequency_error_from(self.f, self.Y, self.pyy, C, self.nper)
+
+
+class _WelchSegments:
+    """The signal-independent parts of :func:`_welch` for one length (segment indices,
+    window, detrend abscissa, scale), kept so that the spectra of many signals of that
+    length cost only their own arithmetic; :meth:`spectra` is :func:`_welch`'s loop body,
+    the same operations in the same order."""
+
+    def __init__(self, n, frame_s, nperseg):
+        nper = int(min(nperseg, n))
+        step = nper - nper // 2
+        nseg = 1 + (n - nper) // step
+        self.idx = np.arange(nper)[None, :] + step * np.arange(nseg)[:, None]
+        self.win = _hann(nper)
+        self.x = np.arange(nper) - (nper - 1) / 2.0
+        self.sxx = float(self.x @ self.x)
+        self.scale = np.sqrt(1.0 / ((1.0 / frame_s) * float(self.win @ self.win)))
+
+    def spectra(self, s):
+        """The segment spectra of ``s`` (segments x bins), as :func:`_welch` gives them."""
+        x = self.x
+        seg = s[self.idx]
+        seg = seg - seg.mean(axis=1, keepdims=True) - np.outer((seg @ x) / self.sxx, x)
+        return np.fft.rfft(seg * self.win, axis=1) * self.scale
 
 
 def _frequency_error_of(f, Y, pyy, yc, frame_s, nper):
     _, (C,) = _welch([yc], frame_s, nper)
+    return _frequency_error_from(f, Y, pyy, C, nper)
+
+
+def _frequency_error_from(f, Y, pyy, C, nper):
     pcc = _density(C, C, nper).real
     pyc = _density(Y, C, nper)
     with np.errstate(divide="ignore", invalid="ignore"):
