@@ -151,6 +151,15 @@ class RunContext:
         self._rb = None
         self._welch = {}
         self._md = None
+        self._signals = None
+
+    @property
+    def signals(self):
+        """The run's input signals by name (:func:`run_signals`), shared by every
+        prediction of the run (the integral of u is computed once)."""
+        if self._signals is None:
+            self._signals = run_signals(self.run)
+        return self._signals
 
     @property
     def spike_reference(self):
@@ -253,9 +262,9 @@ def evaluate_run(run, predictors=None, delays_frames=(3, 6, 12, 17), warmup_s=No
             }
             try:
                 if specs and name in specs:
-                    y_p = predict(run, spec.factory(T, n, run, {**opts, "start": w0}), n)
+                    y_p = predict(run, spec.factory(T, n, run, {**opts, "start": w0}), n, signals=ctx.signals)
                 else:
-                    y_p = predict(run, name, n, {**opts, "start": w0}, warmup=w0)
+                    y_p = predict(run, name, n, {**opts, "start": w0}, warmup=w0, signals=ctx.signals)
             except P.PredictorUnavailable as e:
                 rec.update(_nan_record())
                 rec["error"] = str(e)
