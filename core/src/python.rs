@@ -85,6 +85,22 @@ impl PyFilter {
         Ok(out[0])
     }
 
+    /// One frame of a single-channel filter on (y, y'): `step_scalar([y, dy])`
+    /// without building a list (the simulation loop's per-frame call).
+    fn step2(&mut self, y: f64, dy: f64) -> PyResult<f64> {
+        let mut out = [0.0];
+        self.inner.step(&[y, dy], &mut out).map_err(to_py)?;
+        Ok(out[0])
+    }
+
+    /// One frame of a single-channel filter on (y, y', y'', u): `step_scalar([y,
+    /// dy, ddy, u])` without building a list.
+    fn step4(&mut self, y: f64, dy: f64, ddy: f64, u: f64) -> PyResult<f64> {
+        let mut out = [0.0];
+        self.inner.step(&[y, dy, ddy, u], &mut out).map_err(to_py)?;
+        Ok(out[0])
+    }
+
     /// Many frames. `signals` is one C-contiguous float64 array per input,
     /// each of shape (n,) for one channel or (n, channels). Returns the output
     /// in the shape of the first signal.

@@ -140,6 +140,12 @@ class VisualPath:
             else:
                 return None
             sc = core.step_scalar
+            # The core's scalar entries (step2/step4) take the floats directly: the
+            # same filter step as step_scalar without building a list per frame.
+            sc2 = getattr(core, "step2", None) if mode == 1 else getattr(core, "step4", None)
+            if sc2 is not None:
+                mode += 2
+                sc = sc2
         nd = self.delay_frames
         # After appending output k, dl[0] is output k - nd (the first output until then).
         dl = collections.deque(maxlen=nd + 1)
@@ -164,10 +170,26 @@ class VisualPath:
                     push(yp)
                     return dl[0]
                 return prime(yp)
-        else:
+        elif mode == 2:
 
             def step(y, dy=0.0, ddy=0.0, u=0.0):
                 yp = sc([y, dy, ddy, u])
+                if dl:
+                    push(yp)
+                    return dl[0]
+                return prime(yp)
+        elif mode == 3:
+
+            def step(y, dy=0.0, ddy=0.0, u=0.0):
+                yp = sc(y, dy)
+                if dl:
+                    push(yp)
+                    return dl[0]
+                return prime(yp)
+        else:
+
+            def step(y, dy=0.0, ddy=0.0, u=0.0):
+                yp = sc(y, dy, ddy, u)
                 if dl:
                     push(yp)
                     return dl[0]
