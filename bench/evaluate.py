@@ -25,7 +25,7 @@ the verdicts read the median. No verdict from ``--quick`` (4 runs x 4 delays) or
 synthetic runs standing in for ../shared/data (``--synthetic``, or when the data is
 absent: the bench says which data it used).
 
-Run: .venv/bin/python bench/evaluate.py [--jobs N] [--rounds N] [--quick] [--synthetic]
+Run: .venv/bin/python bench/evaluate.py [--jobs N] [--rounds N] [--quick] [--synthetic] [--goal 1|2|both]
 """
 
 import argparse
@@ -153,6 +153,8 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=None, help="counted rounds of the sweep (default 3, --quick 1)")
     ap.add_argument("--quick", action="store_true", help="4 runs x 4 delays, 1 round (no verdict)")
     ap.add_argument("--synthetic", action="store_true", help="use synthetic runs even if the data is present")
+    ap.add_argument("--goal", choices=("1", "2", "both"), default="both",
+                    help="which goal to measure (default both; 2 alone skips the sweep's minutes)")
     args = ap.parse_args(argv)
     n_runs, delays = (4, [3, 6, 12, 17]) if args.quick else (16, list(range(3, 19)))
     rounds = args.rounds or (1 if args.quick else 3)
@@ -171,7 +173,15 @@ def main(argv=None):
     if missing:
         print(f"not available (skipped): {', '.join(missing)}")
 
-    # -- goal 1 ---------------------------------------------------------------------------
+    if args.goal != "2":
+        goal_1(args, runs, preds, delays, rounds, n_eval, real)
+    if args.goal != "1":
+        goal_2(args, runs, preds, delays, real)
+    return 0
+
+
+def goal_1(args, runs, preds, delays, rounds, n_eval, real):
+    """The sweep against the predictions alone, interleaved rounds."""
     cpu = []
     loads = []
 
@@ -205,7 +215,10 @@ def main(argv=None):
     print(f"goal 1 ({kind}: <= {goal:g} s, median {s['median']:.2f} s at load {load0:.2f}): "
           f"{verdict(s['median'] <= goal, quick=args.quick, data_ok=real)}")
 
-    # -- goal 2 ---------------------------------------------------------------------------
+
+def goal_2(args, runs, preds, delays, real):
+    """The per-evaluation fixed overhead against the predictions' own, interleaved rounds."""
+    print(f"{load_line()} (goal 2, at start)")
     durations = [10.0, 20.0, 30.0, 45.0]
     o_runs = runs[:2] if args.quick else runs[:4]
     o_delays = delays[:2] if args.quick else delays[::4]
@@ -225,7 +238,6 @@ def main(argv=None):
     print(f"{load_line()} (at end)")
     print(f"goal 2 (intercept < {GOAL_OVERHEAD_MS} ms, {1e3 * a_e:.3f} ms): "
           f"{verdict(1e3 * a_e < GOAL_OVERHEAD_MS, quick=args.quick, data_ok=real)}")
-    return 0
 
 
 if __name__ == "__main__":
