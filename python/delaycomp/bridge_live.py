@@ -83,7 +83,8 @@ def jsbsim_sender(ports, frame_s=1 / 60, aircraft="c172x", host="127.0.0.1", hea
     -------
     jsbsim.FGFDMExec
     """
-    import jsbsim
+    from .optional import require
+    jsbsim = require("jsbsim", "the live JSBSim bridge")
 
     from .sim.aircraft import AIRCRAFT, Turbulence, _sanitized_root, silence_stdout
 

@@ -1,7 +1,7 @@
 """Exceptions of delaycomp: subclasses of the built-in errors, so ``except
 ValueError`` keeps working."""
 
-__all__ = ["DelaycompError", "DesignError", "DataError"]
+__all__ = ["DelaycompError", "DesignError", "DataError", "MissingDependencyError"]
 
 
 class DelaycompError(Exception):
@@ -14,3 +14,8 @@ class DesignError(DelaycompError, ValueError):
 
 class DataError(DelaycompError, ValueError):
     """A recorded run or file is malformed; the message names file and line."""
+
+
+class MissingDependencyError(DelaycompError, ImportError):
+    """An optional dependency is not installed; the message names the ``pip install``
+    that brings it (see :func:`delaycomp.optional.require`)."""

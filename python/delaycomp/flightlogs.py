@@ -154,7 +154,8 @@ def _read_ulog(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, s
     :class:`DataError` with its byte offset; a last message cut short (the
     recording stopped) only warns unless ``strict``.
     """
-    from pyulog import ULog
+    from .optional import require
+    ULog = require("pyulog", "reading PX4 ULog files").ULog
 
     path_s, size = _check_log(path, axis)
     with open(path_s, "rb") as fh:
@@ -273,7 +274,8 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
     arrive at different, uneven rates; all are interpolated onto a uniform grid
     at ``frame_s`` (default the ATT median interval), with a warning.
     """
-    from pymavlink import mavutil
+    from .optional import require
+    mavutil = require("pymavlink.mavutil", "reading ArduPilot dataflash logs")
 
     path_s, _ = _check_log(path, axis)
     try:

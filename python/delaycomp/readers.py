@@ -248,7 +248,8 @@ def _read_mat(path, mapping=None, tol=DEFAULT_UNIFORM_TOLERANCE, axis=None, time
 
 def _read_parquet(path, mapping=None, tol=DEFAULT_UNIFORM_TOLERANCE, axis=None, time_unit="auto", frame_s=None, **_):
     """Parquet with a column mapping (read with pyarrow), as a CSV table."""
-    import pyarrow.parquet as pq
+    from .optional import require
+    pq = require("pyarrow.parquet", "reading Parquet files")
 
     path_s = os.fspath(path)
     if os.path.exists(path_s) and os.path.getsize(path_s) == 0:

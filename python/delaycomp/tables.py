@@ -477,10 +477,9 @@ def _mat_variables(src):
 
 
 def _mat73_variables(src):
-    try:
-        import h5py
-    except ImportError:
-        raise DataError(f"{src}: a MATLAB v7.3 file needs h5py (pip install h5py)") from None
+    from .optional import require
+
+    h5py = require("h5py", f"{src}: a MATLAB v7.3 file")
     out = {}
     try:
         with h5py.File(src, "r") as fh:

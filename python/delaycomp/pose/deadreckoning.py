@@ -126,7 +126,8 @@ def _causal_slope(x, m, T):
 
 
 def _dataflash(path_s, frame_s):
-    from pymavlink import mavutil
+    from ..optional import require
+    mavutil = require("pymavlink.mavutil", "reading ArduPilot dataflash logs")
 
     rows = {"EKF1": [], "IMU": []}
     try:
@@ -185,7 +186,8 @@ def _dataflash(path_s, frame_s):
 
 
 def _ulog(path_s, frame_s):
-    from pyulog import ULog
+    from ..optional import require
+    ULog = require("pyulog", "reading PX4 ULog files").ULog
 
     try:
         with warnings.catch_warnings():

@@ -90,7 +90,8 @@ def _sanitized_root(model):
     """
     import hashlib
 
-    import jsbsim
+    from ..optional import require
+    jsbsim = require("jsbsim", "flying JSBSim aircraft")
 
     src = jsbsim.get_default_root_dir()
     adir = os.path.join(src, "aircraft", model)
@@ -238,7 +239,8 @@ class JSBSimAircraft:
         DesignError
             If the model cannot be loaded or does not trim at the condition.
         """
-        import jsbsim
+        from ..optional import require
+        jsbsim = require("jsbsim", "flying JSBSim aircraft")
 
         root = _sanitized_root(self.model)
         with silence_stdout():
@@ -535,7 +537,8 @@ class JSBSimAircraft:
         (num, den) : lists of float, highest power first, den monic; with ``full=True``
         also a function ``w -> C (j w I - A)^-1 B`` of the full linear model.
         """
-        import jsbsim
+        from ..optional import require
+        jsbsim = require("jsbsim", "flying JSBSim aircraft")
         from scipy.signal import ss2tf
 
         import control
