@@ -1,5 +1,9 @@
-/* A 60 Hz host loop compensating 200 ms of visual delay with McFarland's predictor.
- * Build: make c-example   (see the README). */
+/* A host loop at 16 ms frames (62.5 Hz) compensating 192 ms (12 frames) of visual delay
+ * with McFarland's predictor, the report's coefficients (t_d = 0.192 s, T = 0.016 s, w0 = 6 pi):
+ *   delaycomp design mcfarland --delay-s 0.192 --frame-s 0.016 --json
+ * (tests/test_c_example.py checks them against that design).
+ * Build: make c-example, or against an installed library (make install PREFIX=...):
+ *   cc example.c $(pkg-config --cflags --libs delaycomp) -lm */
 #include <stdio.h>
 #include <math.h>
 #include "delaycomp.h"

@@ -61,12 +61,12 @@ def test_budget_json():
 @pytest.mark.parametrize(
     "args, needle",
     [
-        (["design", "mcfarland", "--delay", "-0.2", "--frame", "0.016"], "--delay"),
-        (["design", "mcfarland", "--delay", "0.2", "--frame", "0.016", "--w0", "300"], "w0"),
-        (["design", "leadlag", "--method", "crane", "--delay", "0.4", "--wc", "2"], "no phase-lead solution"),
-        (["design", "leadlag", "--method", "crane-modified", "--delay", "0.4", "--wc", "2", "--eta", "1.5"], "eta"),
-        (["design", "leadlag", "--method", "ricard", "--delay", "0.4"], "--tau-d"),
-        (["delay", "async", "--host-period", "0", "--visual-period", "0.03"], "--host-period"),
+        (["design", "mcfarland", "--delay-s", "-0.2", "--frame-s", "0.016"], "--delay-s"),
+        (["design", "mcfarland", "--delay-s", "0.2", "--frame-s", "0.016", "--w0-rad-s", "300"], "w0"),
+        (["design", "leadlag", "--method", "crane", "--delay-s", "0.4", "--wc-rad-s", "2"], "no phase-lead solution"),
+        (["design", "leadlag", "--method", "crane-modified", "--delay-s", "0.4", "--wc-rad-s", "2", "--eta", "1.5"], "eta"),
+        (["design", "leadlag", "--method", "ricard", "--delay-s", "0.4"], "--tau-d-s"),
+        (["delay", "async", "--host-period-s", "0", "--visual-period-s", "0.03"], "--host-period-s"),
         (["design", "nonsense"], "invalid choice"),
     ],
 )

@@ -58,10 +58,15 @@ def _single_threaded_blas():
 
 def main(argv=None):
     """Entry point of the ``delaycomp`` script; returns the exit status."""
-    _single_threaded_blas()
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    return run_handler(parser, args)
+    from ._common import quiet_on_closed_pipe
+
+    def run():
+        _single_threaded_blas()
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        return run_handler(parser, args)
+
+    return quiet_on_closed_pipe(run)
 
 
 if __name__ == "__main__":  # pragma: no cover

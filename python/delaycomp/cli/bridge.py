@@ -8,7 +8,7 @@ import sys
 import threading
 import time
 
-from ._common import UsageError, positive_float, print_json
+from ._common import UsageError, deprecated_alias, positive_float, print_json
 
 __all__ = ["register", "run_bridge"]
 
@@ -21,7 +21,7 @@ def register(sub):
         description="Receive FlightGear native-FDM packets (FGNetFDM version 24, as JSBSim's FLIGHTGEAR output "
         "sends them), predict the attitude and position t_d ahead, and forward them to the image generator; "
         "every other field passes through bit for bit. The per-packet path runs in the Rust core. Runs until "
-        "--duration, SIGINT or SIGTERM, then prints the statistics. See docs/bridge.md.",
+        "--duration-s, SIGINT or SIGTERM, then prints the statistics. See docs/bridge.md.",
     )
     p.add_argument("--listen", default="127.0.0.1:5550", metavar="HOST:PORT",
                    help="receive on (default 127.0.0.1:5550; a non-loopback address needs --allow-remote)")
@@ -38,17 +38,20 @@ def register(sub):
     p.add_argument("--stats-json", metavar="FILE", help="write the statistics here every second and at exit")
     p.add_argument("--record", metavar="FILE", help="record every accepted packet with receive and send times "
                    "(read by `delaycomp evaluate --format fgnetfdm-record`)")
-    p.add_argument("--duration", type=positive_float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--duration-s", dest="duration", type=positive_float, default=None, metavar="S",
+                   help="stop after S seconds")
     p.add_argument("--time-source", choices=("auto", "cur_time", "receive"), default="auto",
                    help="what orders the packets: cur_time (JSBSim with <time type=\"simulation\">), receive "
                    "order, or auto (cur_time unless it is JSBSim's constant); default auto")
-    p.add_argument("--cur-time-resolution", type=positive_float, default=None, metavar="S",
+    p.add_argument("--cur-time-resolution-s", dest="cur_time_resolution", type=positive_float, default=None, metavar="S",
                    help="seconds per cur_time tick (JSBSim's resolution attribute, e.g. 1e-6), for the record")
     p.add_argument("--realtime", type=int, default=None, metavar="PRIORITY",
                    help="run the packet loop under SCHED_FIFO at this priority (1-99; Linux, needs the privilege)")
     p.add_argument("--allow-remote", action="store_true", help="allow a listen address that is not loopback")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", action="store_true", help="print the final statistics as one JSON object")
+    deprecated_alias(p, "--duration", "--duration-s")
+    deprecated_alias(p, "--cur-time-resolution", "--cur-time-resolution-s")
     p.set_defaults(func=_run)
 
 
@@ -67,9 +70,10 @@ def _load_design(path):
 
 
 def _write_json(path, obj):
+    from ._common import write_json
+
     tmp = f"{path}.tmp"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(obj, fh, indent=2)
+    write_json(tmp, obj)
     os.replace(tmp, path)
 
 
@@ -170,10 +174,10 @@ def _run(args):
 
         if args.predictor not in P.names():
             raise UsageError(f"--predictor: unknown predictor {args.predictor!r}; known: {', '.join(P.names())}")
-    if args.stats_json and os.path.isdir(args.stats_json):
-        raise UsageError(f"--stats-json {args.stats_json}: is a directory")
-    if args.record and os.path.isdir(args.record):
-        raise UsageError(f"--record {args.record}: is a directory")
+    from ._common import check_output_file
+
+    check_output_file(args.stats_json, "--stats-json")
+    check_output_file(args.record, "--record")
     try:
         bridge = Bridge(args.listen, args.forward, delay_ms=args.delay_ms, design=design, predictor=args.predictor,
                         frame_s=None if args.frame_ms is None else args.frame_ms / 1e3, record=args.record,

@@ -5,7 +5,8 @@ import sys
 
 import numpy as np
 
-from ._common import UsageError, names_arg, print_json
+from ._common import UsageError, names_arg, print_json, print_table
+from ._runs import add_run_arguments, read_cli_runs
 
 __all__ = ["register", "ALGORITHMS", "coefficient_records"]
 
@@ -36,8 +37,7 @@ def register(sub):
         "McFarland's sinusoidal tuning (Eqs. (3.14)-(3.16)) and the time-domain least squares "
         "(Eqs. (4.10)-(4.12)). The layout of Table 4.1.",
     )
-    p.add_argument("files", nargs="+", metavar="FILE", help="recorded runs")
-    p.add_argument("--format", default="cphs2017", help="run format for delaycomp.readers.read_run (default cphs2017)")
+    add_run_arguments(p)
     p.add_argument("--delay-frames", type=int, default=12, help="prediction horizon n in frames (default 12)")
     p.add_argument("--taps", type=int, default=3, help="number of velocity taps m (default 3)")
     p.add_argument(
@@ -78,20 +78,21 @@ def coefficient_records(run, delay_frames, algorithms=DEFAULT_ALGORITHMS, taps=3
 
 
 def _run(args):
-    from ..readers import read_run
-
     algs = names_arg(args.algorithms, ALGORITHMS, "--algorithms", "algorithm")
     if args.delay_frames < 1:
         raise UsageError(f"--delay-frames must be >= 1, got {args.delay_frames}")
     if not 1 <= args.taps <= 16:
         raise UsageError(f"--taps must be in 1..16, got {args.taps}")
     records = []
+    runs = read_cli_runs(args, command="coefficients")
+    from ._delays import check_delays
+
+    check_delays(runs, [args.delay_frames], in_frames=True, command="coefficients", option="--delay-frames")
     from rich.progress import Progress
 
-    with Progress(transient=True, console=_stderr_console()) as progress:
+    with Progress(transient=True, console=_stderr_console(), disable=not sys.stderr.isatty()) as progress:
         task = progress.add_task("runs", total=len(args.files))
-        for path in args.files:
-            run = read_run(path, format=args.format)
+        for path, run in zip(args.files, runs):
             records.extend(coefficient_records(run, args.delay_frames, algs, args.taps, file=str(path)))
             progress.advance(task)
     if args.json:
@@ -122,15 +123,12 @@ def _theta_table(title, rows):
 
 
 def _print_table(records, args):
-    from rich.console import Console
-
-    console = Console()
     files = list(dict.fromkeys(r["file"] for r in records))
     for f in files:
         rows = [(r["algorithm"], r["theta"]) for r in records if r["file"] == f]
-        console.print(_theta_table(f"{os.path.basename(f)}  (n = {args.delay_frames} frames)", rows))
+        print_table(_theta_table(f"{os.path.basename(f)}  (n = {args.delay_frames} frames)", rows))
     if len(files) > 1:
         # Table 4.1 itself averages the converged coefficients over the runs.
         algs = list(dict.fromkeys(r["algorithm"] for r in records))
         rows = [(a, np.mean([r["theta"] for r in records if r["algorithm"] == a], axis=0)) for a in algs]
-        console.print(_theta_table(f"mean over {len(files)} runs  (n = {args.delay_frames} frames)", rows))
+        print_table(_theta_table(f"mean over {len(files)} runs  (n = {args.delay_frames} frames)", rows))

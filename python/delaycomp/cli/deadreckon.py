@@ -4,7 +4,7 @@ flight log, packets per second against error for each model and send policy."""
 import sys
 import warnings
 
-from ._common import UsageError, float_list, names_arg, print_json
+from ._common import UsageError, deprecated_alias, float_list, names_arg, print_json
 
 __all__ = ["register"]
 
@@ -46,13 +46,15 @@ def register(sub):
     p.add_argument("--models", default=",".join(DIS_MODELS), metavar="NAME,...", help="DIS models (default: all nine)")
     p.add_argument("--thresholds", default=",".join(f"{m:g}:{d:g}" for m, d in DEFAULT_THRESHOLDS), metavar="M:DEG,...",
                    help="position (m) : orientation (deg) send thresholds (default: %(default)s)")
-    p.add_argument("--rates", type=float_list, default=list(DEFAULT_RATES_HZ), metavar="HZ,...",
+    p.add_argument("--rates-hz", dest="rates", type=float_list, default=list(DEFAULT_RATES_HZ), metavar="HZ,...",
                    help="fixed send rates, Hz (default: 5,10,30)")
     p.add_argument("--frame-ms", type=float, default=None, help="resampling frame of the track (default: the log's median interval)")
     p.add_argument("--heartbeat-s", type=float, default=5.0, help="longest interval between states (default: 5 s, DIS)")
-    p.add_argument("--max-rate", type=float, default=30.0, metavar="HZ", help="highest threshold-policy rate (default: 30 Hz)")
+    p.add_argument("--max-rate-hz", dest="max_rate", type=float, default=30.0, metavar="HZ", help="highest threshold-policy rate (default: 30 Hz)")
     p.add_argument("--latency-ms", type=float, default=0.0, help="network delay sender -> receiver (default: 0)")
     p.add_argument("--json", action="store_true", help="print the results as one JSON list")
+    deprecated_alias(p, "--rates", "--rates-hz")
+    deprecated_alias(p, "--max-rate", "--max-rate-hz")
     p.set_defaults(func=_run)
 
 
@@ -65,8 +67,8 @@ def _run(args):
     if any(m <= 0 or d <= 0 for m, d in thresholds):
         raise UsageError(f"--thresholds must be > 0, got {args.thresholds}")
     if any(r <= 0 for r in args.rates):
-        raise UsageError(f"--rates must be > 0 Hz, got {args.rates}")
-    for name, v in (("--heartbeat-s", args.heartbeat_s), ("--max-rate", args.max_rate)):
+        raise UsageError(f"--rates-hz must be > 0, got {args.rates}")
+    for name, v in (("--heartbeat-s", args.heartbeat_s), ("--max-rate-hz", args.max_rate)):
         if not v > 0:
             raise UsageError(f"{name} must be > 0, got {v}")
     if args.latency_ms < 0:
@@ -96,8 +98,9 @@ def _run(args):
     if args.json:
         print_json([{"file": track.name, **r.to_dict()} for r in res])
         return 0
-    from rich.console import Console
     from rich.table import Table
+
+    from ._common import print_table
 
     t = Table(title=f"{track.name}: {track.t[-1] - track.t[0]:.0f} s at {1 / track.frame_s:.3g} Hz, latency "
                     f"{args.latency_ms:g} ms (receiver error over every frame)", title_justify="left")
@@ -106,5 +109,5 @@ def _run(args):
     for r in res:
         t.add_row(r.model.upper(), r.policy, f"{r.packets_per_s:.2f}", f"{r.position_mean_m:.3f}",
                   f"{r.position_p99_m:.3f}", f"{r.angle_mean_deg:.2f}", f"{r.angle_p99_deg:.2f}")
-    Console().print(t)
+    print_table(t)
     return 0

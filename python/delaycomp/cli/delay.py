@@ -1,7 +1,7 @@
 """`delaycomp delay`: asynchronous transfer delay (Eqs. (2.13)-(2.14)) and a
 simulator's delay budget (Sec. 2.2)."""
 
-from ._common import positive_float, print_json
+from ._common import deprecated_alias, positive_float, print_json
 
 __all__ = ["register"]
 
@@ -18,8 +18,12 @@ def register(sub):
         description="One period of the asynchronous transfer delay t_d(m) = T (m M/N - floor(m M/N)), "
         "M/N = T'/T in lowest terms, and its mean (Eq. (2.14)).",
     )
-    a.add_argument("--host-period", type=positive_float, required=True, help="host period T in seconds")
-    a.add_argument("--visual-period", type=positive_float, required=True, help="visual period T' in seconds")
+    a.add_argument("--host-period-s", dest="host_period", type=positive_float, required=True, metavar="S",
+                   help="host period T in seconds")
+    a.add_argument("--visual-period-s", dest="visual_period", type=positive_float, required=True, metavar="S",
+                   help="visual period T' in seconds")
+    deprecated_alias(a, "--host-period", "--host-period-s")
+    deprecated_alias(a, "--visual-period", "--visual-period-s")
     a.add_argument("--json", action="store_true", help="print one JSON object (keys delays, mean, min, max, ratio)")
     a.set_defaults(func=_run_async)
 
@@ -31,8 +35,12 @@ def register(sub):
         "visual pipeline (3 visual frames serial, 2 parallel) and the display (0..1 visual frame, 1/2 "
         "mean). Defaults reproduce Sec. 2.2.5: 5.5 frames mean, 4 to 7.",
     )
-    b.add_argument("--host-frame", type=positive_float, required=True, help="host frame time in seconds")
-    b.add_argument("--visual-frame", type=positive_float, help="visual frame time in seconds (default: host's)")
+    b.add_argument("--host-frame-s", dest="host_frame", type=positive_float, required=True, metavar="S",
+                   help="host frame time in seconds")
+    b.add_argument("--visual-frame-s", dest="visual_frame", type=positive_float, metavar="S",
+                   help="visual frame time in seconds (default: host's)")
+    deprecated_alias(b, "--host-frame", "--host-frame-s")
+    deprecated_alias(b, "--visual-frame", "--visual-frame-s")
     b.add_argument("--pipeline", choices=["serial", "parallel"], default="serial")
     b.add_argument("--processing-frames", type=float, default=1.0, help="host frames of dynamics (default 1)")
     b.add_argument("--transfer", choices=["phase", "async", "sync"], default="phase")

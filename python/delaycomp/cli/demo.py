@@ -158,8 +158,9 @@ def _run(args):
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     seeds = seeds_arg(args.seeds)
-    if os.path.exists(args.output) and not os.path.isdir(args.output):
-        raise UsageError(f"-o {args.output}: exists and is not a directory")
+    from ._common import check_output_dir
+
+    check_output_dir(args.output, "-o")
     n_runs = 4 if args.quick else args.runs
     if args.quick:
         seeds = seeds[:1]

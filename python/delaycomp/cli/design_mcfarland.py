@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ._common import positive_float, print_json
+from ._common import deprecated_alias, positive_float, print_json
 
 __all__ = ["register"]
 
@@ -16,16 +16,20 @@ def register(dsub):
         "McFarland's sinusoidal tuning. --json prints a design that delaycomp.load_filter and "
         "C's dc_filter_new load (kind 'mcfarland', key 'b').",
     )
-    p.add_argument("--delay", type=positive_float, required=True, help="prediction time t_d in seconds")
-    p.add_argument("--frame", type=positive_float, required=True, help="frame time T in seconds")
+    p.add_argument("--delay-s", dest="delay", type=positive_float, required=True, metavar="S",
+                   help="prediction time t_d in seconds")
+    p.add_argument("--frame-s", dest="frame", type=positive_float, required=True, metavar="S",
+                   help="frame time T in seconds")
     p.add_argument(
-        "--w0",
+        "--w0-rad-s", dest="w0", metavar="RAD_S",
         type=positive_float,
         default=6 * np.pi,
         help="pass-band edge in rad/s, w0*T < pi; '6*pi' is accepted (default 6*pi = 18.84956, the "
         "value that reproduces the report's coefficients)",
     )
     p.add_argument("--json", action="store_true", help="print the design as one JSON object")
+    for old, new in (("--delay", "--delay-s"), ("--frame", "--frame-s"), ("--w0", "--w0-rad-s")):
+        deprecated_alias(p, old, new)
     p.set_defaults(func=_run)
 
 

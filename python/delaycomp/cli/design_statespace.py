@@ -5,7 +5,7 @@ one), the reference model and its bandwidth; ``--json`` prints a document that l
 runtime filter of kind ``state_space_coeff`` (``delaycomp.load_filter``, C ``dc_filter_new``).
 """
 
-from ._common import UsageError, positive_float, print_json
+from ._common import UsageError, deprecated_alias, positive_float, print_json
 
 __all__ = ["register"]
 
@@ -21,8 +21,9 @@ def register(dsub):
     p.add_argument("--reference-model", required=True, metavar="NAME|FILE",
                    help="a named reference model (model-ii, cphs2017-plant, 737-roll, 737-pitch, ...) "
                    "or a JSON file with num and den")
-    p.add_argument("--delay", required=True, type=positive_float, metavar="S", help="prediction time t_d, s")
-    p.add_argument("--frame", type=positive_float, default=0.016, metavar="S",
+    p.add_argument("--delay-s", dest="delay", required=True, type=positive_float, metavar="S",
+                   help="prediction time t_d, s")
+    p.add_argument("--frame-s", dest="frame", type=positive_float, default=0.016, metavar="S",
                    help="frame period of the runtime's integral, s (default 0.016)")
     p.add_argument("--approx", choices=["taylor"], default=None,
                    help="use the t_d^4 Taylor coefficients of Tables 4.6/4.8 (corrected)")
@@ -31,6 +32,8 @@ def register(dsub):
     p.add_argument("--form", choices=["coeff", "full"], default="coeff",
                    help="runtime kind: state_space_coeff (default) or the full n-state state_space")
     p.add_argument("--json", action="store_true", help="print one JSON document")
+    for old, new in (("--delay", "--delay-s"), ("--frame", "--frame-s")):
+        deprecated_alias(p, old, new)
     p.set_defaults(func=_run)
 
 

@@ -3,7 +3,7 @@
 import math
 import sys
 
-from ._common import UsageError, float_list, int_list, names_arg, print_json
+from ._common import UsageError, deprecated_alias, float_list, int_list, names_arg, print_json
 from ._runs import read_cli_runs
 
 __all__ = ["register"]
@@ -47,18 +47,20 @@ def register(sub):
         help="column mapping for csv/parquet/jsbsim, e.g. --map t=time --map y=roll --map dy=p (repeatable)",
     )
     p.add_argument(
-        "--delays",
+        "--delays-ms",
+        dest="delays",
         type=float_list,
         default=None,
         metavar="MS,...",
         help=f"delays in ms, each rounded to the nearest whole frame (default: {DEFAULT_DELAYS})",
     )
     p.add_argument(
-        "--delay-frames",
+        "--delays-frames",
+        dest="delay_frames",
         type=int_list,
         default=None,
         metavar="N,...",
-        help="delays in whole frames (overrides --delays)",
+        help="delays in whole frames (overrides --delays-ms)",
     )
     p.add_argument(
         "--predictors",
@@ -84,7 +86,7 @@ def register(sub):
     p.add_argument("--design", action="append", default=[], metavar="FILE",
                    help="a saved design (delaycomp tune -o, delaycomp design --json) scored beside the predictors "
                         "as design:<file stem>, at its own delay and frame (repeatable)")
-    p.add_argument("--warmup", type=float, default=None, metavar="S", help="warm-up excluded from the metrics in s (default: 2 t_d + 1 s)")
+    p.add_argument("--warmup-s", dest="warmup", type=float, default=None, metavar="S", help="warm-up excluded from the metrics in s (default: 2 t_d + 1 s)")
     p.add_argument("--mu", type=float, default=2.5, help="spike threshold mu of Eq. (4.1) for the spike count (default: 2.5)")
     p.add_argument("--jobs", type=int, default=2, metavar="N", help="worker processes (default: 2)")
     p.add_argument("--json", action="store_true", help="print the records as one JSON list")
@@ -93,6 +95,8 @@ def register(sub):
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--horizons-ms", type=float_list, default=None, metavar="MS,...",
                    help="--format pose: prediction horizons in ms (default: 20,50,100); see docs/pose.md")
+    for old, new in (("--delays", "--delays-ms"), ("--delay-frames", "--delays-frames"), ("--warmup", "--warmup-s")):
+        deprecated_alias(p, old, new)
     p.set_defaults(func=_run)
 
 
@@ -151,13 +155,23 @@ def _run(args):
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     if args.warmup is not None and not (args.warmup >= 0 and math.isfinite(args.warmup)):
-        raise UsageError(f"--warmup must be >= 0, got {args.warmup}")
+        raise UsageError(f"--warmup-s must be >= 0, got {args.warmup}")
     if args.delay_frames is not None and any(n < 1 for n in args.delay_frames):
-        raise UsageError(f"--delay-frames must be >= 1, got {args.delay_frames}")
+        raise UsageError(f"--delays-frames must be >= 1, got {args.delay_frames}")
     if args.delays is not None and any(d <= 0 for d in args.delays):
-        raise UsageError(f"--delays must be > 0 ms, got {args.delays}")
+        raise UsageError(f"--delays-ms must be > 0, got {args.delays}")
+    from ._common import check_output_file
+
+    check_output_file(args.output, "-o")
+    check_output_file(args.csv, "--csv")
     runs = read_cli_runs(args, command="evaluate")
     delays_ms = tuple(args.delays) if args.delays else DEFAULT_DELAYS_MS
+    from ._delays import check_delays
+
+    if args.delay_frames is not None:
+        check_delays(runs, args.delay_frames, in_frames=True, warmup_s=args.warmup, option="--delays-frames")
+    else:
+        check_delays(runs, delays_ms, warmup_s=args.warmup, option="--delays-ms")
     options = predictor_options(args.config, args.option)
     if args.reference_model:
         options["reference_model"] = args.reference_model
@@ -181,9 +195,15 @@ def _run(args):
     )
     for name, why in ev.unavailable().items():
         print(f"delaycomp evaluate: warning: {name}: {why}", file=sys.stderr)
-    for run, r2 in ev.poor_fits().items():
-        print(f"delaycomp evaluate: warning: {run}: the smooth fit (4th-order polynomial + 13 sinusoids) explains "
-              f"only {100 * r2:.0f} % of y; effective_prediction_ms (the report's fit method) is unreliable there, "
+    poor = ev.poor_fits()
+    if poor:
+        # said once for all the runs it concerns, not once per file
+        lo, hi = 100 * min(poor.values()), 100 * max(poor.values())
+        which = (f"{next(iter(poor))}: " if len(poor) == 1 else
+                 f"{len(poor)} of {len(runs)} runs ({', '.join(list(poor)[:3])}{', ...' if len(poor) > 3 else ''}): ")
+        share = f"{lo:.0f} %" if len(poor) == 1 or round(lo) == round(hi) else f"{lo:.0f}-{hi:.0f} %"
+        print(f"delaycomp evaluate: warning: {which}the smooth fit (4th-order polynomial + 13 sinusoids) explains "
+              f"only {share} of y; effective_prediction_ms (the report's fit method) is unreliable there, "
               f"read effective_prediction_align_ms", file=sys.stderr)
     if args.csv:
         ev.to_pandas().to_csv(args.csv, index=False)
@@ -200,12 +220,14 @@ def _run(args):
 
 
 def _print_tables(ev):
-    from rich.console import Console
     from rich.table import Table
 
-    con = Console()
+    from ._common import print_table
+
     s = ev.summary()
     delays = sorted(s["delay_ms"].unique())
+    # one run has no spread: its tables show the values alone, not "(std)" of 0 or nan
+    one_run = bool(len(s)) and int(s["runs"].max()) <= 1
     for title, metric, fmt in (
         ("Effective prediction (ms), report's fit method: mean (std) across runs (Table 5.1 layout)",
          "effective_prediction_ms", "{:.1f} ({:.1f})"),
@@ -215,6 +237,9 @@ def _print_tables(ev):
         ("Spike frames per run (Eq. (4.1), r_d >= mu): mean (std)", "spike_count", "{:.1f} ({:.1f})"),
         ("Largest spike ratio r_d: mean (std)", "max_spike_ratio", "{:.2f} ({:.2f})"),
     ):
+        if one_run:
+            title = title.replace(": mean (std) across runs", ", one run").replace(": mean (std)", ", one run")
+            fmt = fmt.split(" (")[0]
         t = Table(title=title, title_justify="left")
         t.add_column("predictor")
         for d in delays:
@@ -230,4 +255,4 @@ def _print_tables(ev):
                 sd = getattr(r, f"{metric}_std")
                 row.append(fmt.format(getattr(r, f"{metric}_mean"), 0.0 if sd != sd else sd))
             t.add_row(*row)
-        con.print(t)
+        print_table(t)

@@ -28,7 +28,7 @@ def run_pose(args):
     if any(not (h > 0) for h in horizons):
         raise UsageError(f"--horizons-ms must be > 0, got {list(horizons)}")
     if args.warmup is not None and not (args.warmup >= 0 and math.isfinite(args.warmup)):
-        raise UsageError(f"--warmup must be >= 0, got {args.warmup}")
+        raise UsageError(f"--warmup-s must be >= 0, got {args.warmup}")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         runs = [read_pose(f, mapping=args.map) for f in args.files]
@@ -54,10 +54,10 @@ def run_pose(args):
 
 
 def _print_tables(ev, with_position):
-    from rich.console import Console
     from rich.table import Table
 
-    con = Console()
+    from ._common import print_table
+
     for h in ev.horizons_ms:
         t = Table(title=f"Angular error at {h:g} ms, best first (mean over files)", title_justify="left")
         for c in ("predictor", "MAE (deg)", "RMS (deg)", "p99 (deg)") + (("pos MAE (mm)",) if with_position else ()):
@@ -73,4 +73,4 @@ def _print_tables(ev, with_position):
                 v = pos.get(name)
                 row.append(f"{sum(v) / len(v):.2f}" if v else "n/a")
             t.add_row(*row)
-        con.print(t)
+        print_table(t)

@@ -4,7 +4,7 @@ delays, with a table and an HTML report."""
 import math
 import os
 
-from ._common import UsageError, names_arg, print_json, seeds_arg
+from ._common import UsageError, deprecated_alias, names_arg, print_json, seeds_arg
 from .simulate import add_setup_args, progress_bar, setup_from_args
 
 __all__ = ["register", "parse_delays", "format_summary"]
@@ -20,12 +20,12 @@ def parse_delays(text):
         try:
             v = float(t)
         except ValueError:
-            raise UsageError(f"--delays: not a number: {t!r}") from None
+            raise UsageError(f"--delays-ms: not a number: {t!r}") from None
         if not math.isfinite(v) or v < 0:
-            raise UsageError(f"--delays: must be finite and >= 0, got {t!r}")
+            raise UsageError(f"--delays-ms: must be finite and >= 0, got {t!r}")
         out.append(v)
     if not out:
-        raise UsageError("--delays: give at least one delay")
+        raise UsageError("--delays-ms: give at least one delay")
     return out
 
 
@@ -68,7 +68,7 @@ def register(sub):
         "the forcing frequencies). Writes DIR/experiment.csv (tidy) and DIR/experiment.html.",
     )
     p.add_argument("--task", choices=TASKS, default="roll-tracking", help="task (default roll-tracking)")
-    p.add_argument("--delays", default="0,100,200,300", help="added delays in ms (default 0,100,200,300)")
+    p.add_argument("--delays-ms", dest="delays", default="0,100,200,300", metavar="MS,...", help="added delays in ms (default 0,100,200,300)")
     p.add_argument("--compensators", default="none,mcfarland,mcfarland-sr,sa,state-space",
                    help=f"comma-separated, of: {', '.join(COMPENSATORS)} (default none,mcfarland,mcfarland-sr,sa,"
                    "state-space)")
@@ -76,12 +76,14 @@ def register(sub):
     p.add_argument("--visual-hz", type=float, default=None, metavar="HZ",
                    help="visual computer rate: adds the asynchronous delay of Eqs. (2.13)-(2.14) between "
                    "the host frame and this rate (default: synchronous)")
-    p.add_argument("--band", default="0.17,0.4", help="stick PSD band in Hz (default 0.17,0.4)")
+    p.add_argument("--band-hz", dest="band", default="0.17,0.4", metavar="LOW,HIGH", help="stick PSD band in Hz (default 0.17,0.4)")
     p.add_argument("-o", "--output", default="out/experiment", metavar="DIR",
                    help="output directory (default out/experiment)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--json", action="store_true", help="print one JSON document (summary and tidy records)")
     add_setup_args(p)
+    deprecated_alias(p, "--delays", "--delays-ms")
+    deprecated_alias(p, "--band", "--band-hz")
     p.set_defaults(func=_run)
 
 
@@ -95,16 +97,17 @@ def _run(args):
     try:
         band = tuple(float(t) for t in args.band.split(","))
     except ValueError:
-        raise UsageError(f"--band: not two numbers: {args.band!r}") from None
+        raise UsageError(f"--band-hz: not two numbers: {args.band!r}") from None
     if len(band) != 2 or not (0 <= band[0] < band[1]):
-        raise UsageError(f"--band: need LOW,HIGH with 0 <= LOW < HIGH, got {args.band!r}")
+        raise UsageError(f"--band-hz: need LOW,HIGH with 0 <= LOW < HIGH, got {args.band!r}")
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     if args.aircraft == "eq-2.11" and args.task == "pitch-tracking":
         raise UsageError("--aircraft eq-2.11 has only the roll axis; use a roll task")
     setup = setup_from_args(args)
-    if os.path.exists(args.output) and not os.path.isdir(args.output):
-        raise UsageError(f"-o {args.output}: exists and is not a directory")
+    from ._common import check_output_dir
+
+    check_output_dir(args.output, "-o")
     pat = ()
     if args.visual_hz is not None:
         if not (math.isfinite(args.visual_hz) and args.visual_hz > 0):

@@ -15,7 +15,7 @@ def parse_delays_ms(text):
     try:
         return parse_delays(text)
     except UsageError as e:
-        raise UsageError(str(e).replace("--delays", "--delays-ms")) from None
+        raise UsageError(str(e)) from None
 
 
 def resolve_aircraft(args):
@@ -89,8 +89,9 @@ def _run(args):
     comps = names_arg(args.compensators, HANDLING_COMPENSATORS, "--compensators", "compensator")
     if not (math.isfinite(args.frame_ms) and args.frame_ms > 0):
         raise UsageError(f"--frame-ms must be a finite number > 0, got {args.frame_ms!r}")
-    if args.output and os.path.isdir(args.output):
-        raise UsageError(f"-o {args.output}: is a directory; give a file name")
+    from ._common import check_output_file
+
+    check_output_file(args.output, "-o")
     name, num, den = resolve_aircraft(args)
     tab = handling_table((num, den), delays, comps, axis=args.axis, category=args.category,
                          frame_s=args.frame_ms / 1e3, name=name)

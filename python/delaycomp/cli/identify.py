@@ -66,6 +66,9 @@ def _run(args):
     order = _order(args.order)
     if not 0 < args.split < 1:
         raise UsageError(f"--split must be in (0, 1), got {args.split}")
+    from ._common import check_output_file
+
+    check_output_file(args.output, "-o")
     mapping = mapping_arg(args.map)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

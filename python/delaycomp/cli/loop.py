@@ -4,7 +4,7 @@ import math
 import sys
 from pathlib import Path
 
-from ._common import UsageError, float_list, print_json
+from ._common import UsageError, deprecated_alias, float_list, print_json
 
 __all__ = ["register"]
 
@@ -17,7 +17,7 @@ forms:
       with exact delays and, under "pade2", with 2nd-order Pade models,
       beside the report's values.
   delaycomp loop compare --compensator leadlag|mcfarland|sobiski|all|fdls
-                         [--delay 0.2,0.4,0.8] -o DIR [--json]
+                         [--delays-s 0.2,0.4,0.8] -o DIR [--json]
       Writes the comparison figures (Bode diagram and step responses) as
       PNG and SVG into DIR: leadlag = Figs. 3.4-3.5, mcfarland = Figs.
       3.6-3.7, sobiski = Figs. 3.13-3.14, all = Fig. 3.15, fdls = Figs.
@@ -71,11 +71,13 @@ def register(sub):
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--compensator", choices=["leadlag", "mcfarland", "sobiski", "all", "fdls"],
                    help="compare: which comparison")
-    p.add_argument("--delay", type=float_list, metavar="S[,S...]",
+    p.add_argument("--delays-s", dest="delay", type=float_list, metavar="S[,S...]",
                    help="compare: added delays in seconds (default 0.2,0.4,0.8 for leadlag/sobiski, else 0.2)")
-    p.add_argument("--frame", type=float, default=0.016, metavar="S",
+    p.add_argument("--frame-s", dest="frame", type=float, default=0.016, metavar="S",
                    help="compare: frame time of the sampled loops (mcfarland, all, fdls), default 0.016 s")
     p.add_argument("-o", "--output-dir", metavar="DIR", help="compare: directory for the PNG and SVG files")
+    deprecated_alias(p, "--delay", "--delays-s")
+    deprecated_alias(p, "--frame", "--frame-s")
     p.set_defaults(func=_run)
 
 
@@ -83,7 +85,7 @@ def _run(args):
     if args.action == "compare":
         return _compare(args)
     if args.compensator or args.delay or args.output_dir:
-        raise UsageError("--compensator, --delay and -o belong to 'delaycomp loop compare'")
+        raise UsageError("--compensator, --delays-s and -o belong to 'delaycomp loop compare'")
     return _table(args)
 
 
@@ -140,11 +142,14 @@ def _compare(args):
     delays = args.delay or _DEFAULT_DELAYS[args.compensator]
     for d in delays:
         if not (d > 0 and math.isfinite(d)):
-            raise UsageError(f"--delay values must be > 0, got {d!r}")
+            raise UsageError(f"--delays-s values must be > 0, got {d!r}")
     if not (args.frame > 0 and math.isfinite(args.frame)):
-        raise UsageError(f"--frame must be > 0, got {args.frame!r}")
+        raise UsageError(f"--frame-s must be > 0, got {args.frame!r}")
+    from ._common import check_output_dir
+
+    check_output_dir(args.output_dir, "-o")
     out = Path(args.output_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out.mkdir(exist_ok=True)
 
     import matplotlib
 

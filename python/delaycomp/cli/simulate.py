@@ -4,7 +4,7 @@ recordings in the format the offline evaluation reads."""
 import math
 import os
 
-from ._common import UsageError, print_json
+from ._common import UsageError, deprecated_alias, print_json
 
 __all__ = ["register", "add_setup_args", "setup_from_args", "progress_bar"]
 
@@ -22,12 +22,13 @@ def add_setup_args(p):
                    help="McRuer crossover pilot adapted to the aircraft (default) or the report's Eq. (2.10); pilots "
                    "who adapt to each delay and compensator: 'crossover-adaptive' (McRuer's adjustment rules, "
                    "crossover regression) or 'ocm' (optimal-control model)")
-    p.add_argument("--crossover", type=float, default=2.2, metavar="RAD_S",
+    p.add_argument("--crossover-rad-s", dest="crossover", type=float, default=2.2, metavar="RAD_S",
                    help="crossover frequency of the task axis, rad/s (default 2.2)")
     p.add_argument("--pilot-delay-ms", type=float, default=200.0,
                    help="crossover pilot's effective delay tau_e, ms (default 200)")
     p.add_argument("--remnant", type=float, default=0.1,
                    help="remnant power as a fraction of control power (default 0.1)")
+    deprecated_alias(p, "--crossover", "--crossover-rad-s")
 
 
 def setup_from_args(args):
@@ -35,10 +36,11 @@ def setup_from_args(args):
     from ..errors import DesignError
     from ..sim.experiment import SimSetup
 
-    for name in ("frame_ms", "crossover", "pilot_delay_ms", "remnant"):
+    for name, option in (("frame_ms", "--frame-ms"), ("crossover", "--crossover-rad-s"),
+                         ("pilot_delay_ms", "--pilot-delay-ms"), ("remnant", "--remnant")):
         v = getattr(args, name)
         if not math.isfinite(v) or v < 0 or (v == 0 and name in ("frame_ms", "crossover")):
-            raise UsageError(f"--{name.replace('_', '-')} must be a finite number > 0, got {v!r}")
+            raise UsageError(f"{option} must be a finite number > 0, got {v!r}")
     try:
         return SimSetup(aircraft=args.aircraft if args.aircraft == "eq-2.11" else args.aircraft.lower(),
                         frame_s=args.frame_ms / 1e3, pilot=args.pilot,
@@ -95,7 +97,7 @@ def register(sub):
     p.add_argument("--delay-ms", type=float, default=0.0,
                    help="added visual delay in the loop, ms (rounded to whole frames; default 0)")
     p.add_argument("--compensator", default="none", help="compensator in the visual path (default none)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
+    p.add_argument("--duration-s", dest="duration", type=float, default=None, metavar="S",
                    help="run length in s (default: the task's, 45-60 s)")
     p.add_argument("--change", action="append", default=[], metavar="KIND@TIME=VALUE",
                    help="a mid-run change, repeatable: control-gain@25=2 (control effectiveness x2 at 25 s), "
@@ -105,9 +107,10 @@ def register(sub):
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--json", action="store_true", help="print one JSON document (list of runs)")
     p.add_argument("--image-generator", metavar="HOST:PORT", help="instead of the runs: fly --aircraft (c172x or "
-                   "737) in real time for --duration (default 20 s) through the bridge with --compensator at "
+                   "737) in real time for --duration-s (default 20 s) through the bridge with --compensator at "
                    "--delay-ms and send the compensated FGNetFDM stream to this image generator")
     add_setup_args(p)
+    deprecated_alias(p, "--duration", "--duration-s")
     p.set_defaults(func=_run)
 
 
@@ -128,7 +131,7 @@ def _events(args, setup):
         late = [e for e in events if e.time_s >= dur]
         if late:
             raise UsageError(f"--change: {late[0].kind}@{late[0].time_s:g} is at or after the end of the "
-                             f"{dur:g}-s run (see --duration)")
+                             f"{dur:g}-s run (see --duration-s)")
     return events
 
 
@@ -153,11 +156,12 @@ def _run(args):
     if args.aircraft == "eq-2.11" and args.task == "pitch-tracking":
         raise UsageError("--aircraft eq-2.11 has only the roll axis; use a roll task")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise UsageError(f"--duration must be a finite number > 0, got {args.duration!r}")
+        raise UsageError(f"--duration-s must be a finite number > 0, got {args.duration!r}")
     setup = setup_from_args(args)
     events = _events(args, setup)
-    if os.path.exists(args.output) and not os.path.isdir(args.output):
-        raise UsageError(f"-o {args.output}: exists and is not a directory")
+    from ._common import check_output_dir
+
+    check_output_dir(args.output, "-o")
     n = int(round(args.delay_ms / 1e3 / setup.frame_s))
     prepared = prepare(setup)
     seeds = [args.seed + i for i in range(args.runs)]

@@ -5,7 +5,7 @@ import math
 import os
 import sys
 
-from ._common import UsageError, float_list, print_json
+from ._common import UsageError, deprecated_alias, float_list, print_json
 from ._runs import add_run_arguments, read_cli_runs
 
 __all__ = ["register", "format_candidates"]
@@ -32,7 +32,7 @@ def register(sub):
         ),
     )
     add_run_arguments(p, multi_axis=True)
-    p.add_argument("--delay-ms", type=float_list, required=True, metavar="D[,D...]",
+    p.add_argument("--delays-ms", dest="delay_ms", type=float_list, required=True, metavar="D[,D...]",
                    help="delay(s) to compensate in ms, each snapped to the nearest whole frame")
     p.add_argument("--reference-model", action="append", default=[], metavar="NAME|FILE",
                    help="a state-space reference model to try (repeatable); a model identified on the training "
@@ -51,6 +51,7 @@ def register(sub):
     p.add_argument("--jobs", type=int, default=2, metavar="N",
                    help="worker processes over the (axis, delay) searches (default 2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    deprecated_alias(p, "--delay-ms", "--delays-ms")
     p.set_defaults(func=_run)
 
 
@@ -70,9 +71,9 @@ def _axes(args):
 
 
 def _check_output(path, option):
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        raise UsageError(f"{option} {path}: directory {d} does not exist")
+    from ._common import check_output_file
+
+    check_output_file(path, option)
 
 
 def _design_path(base, delay_ms, several):
@@ -114,7 +115,7 @@ def format_candidates(axis_tune, top=10):
 
 def _run(args):
     if any(not (d > 0 and math.isfinite(d)) for d in args.delay_ms) or not args.delay_ms:
-        raise UsageError(f"--delay-ms must be > 0, got {args.delay_ms}")
+        raise UsageError(f"--delays-ms must be > 0, got {args.delay_ms}")
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     if args.top < 1:
@@ -133,6 +134,9 @@ def _run(args):
     for axis in axes:
         runs = read_cli_runs(args, axis=axis, command="tune")
         runs_by_axis[axis or "y"] = runs
+    from ._delays import check_delays
+
+    check_delays(runs, args.delay_ms, command="tune", option="--delays-ms")
     refs = list(args.reference_model)
     fmt = str(args.format).lower()
     from ..predictors import FORMAT_REFERENCE_MODELS

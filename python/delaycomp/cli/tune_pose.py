@@ -25,7 +25,7 @@ def _median_params(per_run):
 
 
 def run_pose_tune(args):
-    """Handle ``delaycomp tune FILES --format pose --delay-ms D[,D...]``."""
+    """Handle ``delaycomp tune FILES --format pose --delays-ms D[,D...]``."""
     from ..pose.evaluate import evaluate_pose_run
     from ..pose.predictors import DEFAULT_NAMES, design
     from ..pose.runs import read_pose
@@ -66,10 +66,9 @@ def run_pose_tune(args):
                         "params": params, "candidates": cands})
         if args.output:
             path = args.output if len(args.delay_ms) == 1 else args.output.replace(".json", "") + f"-{d:g}ms.json"
-            import json
+            from ._common import write_json
 
-            with open(path, "w", encoding="utf-8") as fh:
-                json.dump(dz, fh, indent=2)
+            write_json(path, dz)
             print(f"delaycomp tune: wrote {path}", file=sys.stderr)
     if args.json:
         print_json(results[0] if len(results) == 1 else {"results": results})
