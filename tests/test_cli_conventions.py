@@ -210,10 +210,16 @@ def test_tables_when_piped_are_plain_text_and_one_run_has_no_std(tmp_path, capsy
     assert not set(out) & set("│┃━─")
 
 
-def test_closed_pipe_ends_quietly_with_0():
-    # the reader (`| head`) goes away before the command writes
-    p = subprocess.Popen([sys.executable, "-m", "delaycomp.cli", "delay", "async", "--host-period-s", "0.04",
-                          "--visual-period-s", "0.03", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+@pytest.mark.parametrize("argv", [
+    ["delay", "async", "--host-period-s", "0.04", "--visual-period-s", "0.03", "--json"],
+    ["coefficients", "RUN", "--format", "delaycomp-csv", "--delay-frames", "6", "--algorithms", "mcfarland"],
+])
+def test_closed_pipe_ends_quietly_with_0(argv, tmp_path):
+    # the reader (`| head`) goes away before the command writes (rich's own handling
+    # of a broken pipe exits with 1: tables must not meet it)
+    argv = [_run_file(tmp_path) if a == "RUN" else a for a in argv]
+    p = subprocess.Popen([sys.executable, "-m", "delaycomp.cli", *argv], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
     p.stdout.close()
     err = p.stderr.read().decode()
     assert p.wait() == 0, err
