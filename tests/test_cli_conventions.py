@@ -261,3 +261,19 @@ def test_optional_import_missed_by_require_still_gets_the_hint(monkeypatch, caps
     ns.func = staticmethod(other)
     with pytest.raises(ModuleNotFoundError):
         _common.run_handler(None, ns)
+
+
+def test_a_library_warning_is_one_cli_line_with_a_count(capsys):
+    import warnings
+
+    from delaycomp.cli import _common
+
+    def handler(args):
+        for _ in range(3):
+            warnings.warn("the same thing, per file")
+        return 0
+
+    ns = type("A", (), {"func": staticmethod(handler), "command": "coefficients"})()
+    assert _common.run_handler(None, ns) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["delaycomp coefficients: warning: the same thing, per file (3 times)"]

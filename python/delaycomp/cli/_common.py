@@ -72,7 +72,7 @@ class UsageError(Exception):
 def run_handler(parser, args):
     """Run ``args.func(args)``; map user errors to exit 2 and one stderr line."""
     try:
-        rc = args.func(args)
+        rc = _with_warnings_once(args)
     except (UsageError, DelaycompError, FileNotFoundError, IsADirectoryError, PermissionError) as e:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         print(f"delaycomp {args.command}: error: {msg}", file=sys.stderr)
@@ -94,6 +94,20 @@ def run_handler(parser, args):
         _stdout_to_devnull()
         return 0
     return 0 if rc is None else int(rc)
+
+
+def _with_warnings_once(args):
+    # Warnings that reach the command (a library's, a reader's) are said once each on
+    # stderr, in the CLI's words, with a count: never as Python's "file:line: UserWarning".
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UserWarning)
+        try:
+            return args.func(args)
+        finally:
+            if caught:
+                warn_once(args.command, caught)
 
 
 def _stdout_to_devnull():
