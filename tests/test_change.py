@@ -325,7 +325,7 @@ def test_control_gain_event_on_the_linear_aircraft():
 def test_simulate_change_bad_input_exits_2(argv, msg, tmp_path, capsys):
     from delaycomp.cli import main
 
-    rc = main(["simulate", "--task", "roll-tracking", "--duration", "10", "-o", str(tmp_path), *argv])
+    rc = main(["simulate", "--task", "roll-tracking", "--duration-s", "10", "-o", str(tmp_path), *argv])
     err = capsys.readouterr().err
     assert rc == 2 and msg in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
