@@ -8,13 +8,15 @@ import sys
 import threading
 import time
 
-from ._common import UsageError, deprecated_alias, positive_float, print_json
+from ._common import UsageError, positive_float, print_json
 
 __all__ = ["register", "run_bridge"]
 
 
 def register(sub):
     """Add the `bridge` subcommand."""
+    from ._common import deprecated_alias
+
     p = sub.add_parser(
         "bridge",
         help="live: predict each FGNetFDM packet t_d ahead between JSBSim and FlightGear",

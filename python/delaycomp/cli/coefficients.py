@@ -5,8 +5,7 @@ import sys
 
 import numpy as np
 
-from ._common import UsageError, names_arg, print_json, print_table
-from ._runs import add_run_arguments, read_cli_runs
+from ._common import UsageError, names_arg, print_json
 
 __all__ = ["register", "ALGORITHMS", "coefficient_records"]
 
@@ -37,6 +36,8 @@ def register(sub):
         "McFarland's sinusoidal tuning (Eqs. (3.14)-(3.16)) and the time-domain least squares "
         "(Eqs. (4.10)-(4.12)). The layout of Table 4.1.",
     )
+    from ._runs import add_run_arguments
+
     add_run_arguments(p)
     p.add_argument("--delay-frames", type=int, default=12, help="prediction horizon n in frames (default 12)")
     p.add_argument("--taps", type=int, default=3, help="number of velocity taps m (default 3)")
@@ -83,9 +84,11 @@ def _run(args):
         raise UsageError(f"--delay-frames must be >= 1, got {args.delay_frames}")
     if not 1 <= args.taps <= 16:
         raise UsageError(f"--taps must be in 1..16, got {args.taps}")
+    from ._delays import check_delays
+    from ._runs import read_cli_runs
+
     records = []
     runs = read_cli_runs(args, command="coefficients")
-    from ._delays import check_delays
 
     check_delays(runs, [args.delay_frames], in_frames=True, command="coefficients", option="--delay-frames")
     from rich.progress import Progress
@@ -123,6 +126,8 @@ def _theta_table(title, rows):
 
 
 def _print_table(records, args):
+    from ._common import print_table
+
     files = list(dict.fromkeys(r["file"] for r in records))
     for f in files:
         rows = [(r["algorithm"], r["theta"]) for r in records if r["file"] == f]

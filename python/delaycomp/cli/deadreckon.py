@@ -4,7 +4,7 @@ flight log, packets per second against error for each model and send policy."""
 import sys
 import warnings
 
-from ._common import UsageError, deprecated_alias, float_list, names_arg, print_json
+from ._common import UsageError, float_list, names_arg, print_json
 
 __all__ = ["register"]
 
@@ -24,6 +24,8 @@ def _thresholds(text):
 
 def register(sub):
     """Add the `deadreckon` subcommand."""
+    from ._common import deprecated_alias
+
     from ..pose.deadreckoning import DEFAULT_RATES_HZ, DEFAULT_THRESHOLDS
     from ..pose.predictors import DIS_MODELS
 

@@ -1,13 +1,15 @@
 """`delaycomp delay`: asynchronous transfer delay (Eqs. (2.13)-(2.14)) and a
 simulator's delay budget (Sec. 2.2)."""
 
-from ._common import deprecated_alias, positive_float, print_json
+from ._common import positive_float, print_json
 
 __all__ = ["register"]
 
 
 def register(sub):
     """Add `delay async`, `delay budget` and `delay measure`."""
+    from ._common import deprecated_alias
+
     p = sub.add_parser("delay", help="delay models: asynchronous transfer delay, delay budget")
     dsub = p.add_subparsers(dest="delay_command", metavar="MODEL")
     dsub.required = True

@@ -1,13 +1,15 @@
 """`delaycomp design leadlag`: lead/lag by Crane, modified Crane, Ricard or the
 crossover design (Sec. 3.1)."""
 
-from ._common import UsageError, deprecated_alias, positive_float, print_json
+from ._common import UsageError, positive_float, print_json
 
 __all__ = ["register"]
 
 
 def register(dsub):
     """Add `design leadlag`."""
+    from ._common import deprecated_alias
+
     p = dsub.add_parser(
         "leadlag",
         help="lead/lag k(tau_n s+1)/(tau_d s+1) by Crane, modified Crane, Ricard or crossover design",

@@ -2,13 +2,15 @@
 
 import numpy as np
 
-from ._common import deprecated_alias, positive_float, print_json
+from ._common import positive_float, print_json
 
 __all__ = ["register"]
 
 
 def register(dsub):
     """Add `design mcfarland`."""
+    from ._common import deprecated_alias
+
     p = dsub.add_parser(
         "mcfarland",
         help="McFarland predictor by sinusoidal tuning, Eqs. (3.14)-(3.16)",

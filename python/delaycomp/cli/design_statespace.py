@@ -5,13 +5,15 @@ one), the reference model and its bandwidth; ``--json`` prints a document that l
 runtime filter of kind ``state_space_coeff`` (``delaycomp.load_filter``, C ``dc_filter_new``).
 """
 
-from ._common import UsageError, deprecated_alias, positive_float, print_json
+from ._common import UsageError, positive_float, print_json
 
 __all__ = ["register"]
 
 
 def register(dsub):
     """Add `design state-space`."""
+    from ._common import deprecated_alias
+
     p = dsub.add_parser(
         "state-space",
         help="reference-model state-space predictor (Sec. 4.5): coefficients c0..c4",

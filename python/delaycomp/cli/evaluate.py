@@ -3,7 +3,7 @@
 import math
 import sys
 
-from ._common import UsageError, deprecated_alias, float_list, int_list, names_arg, print_json
+from ._common import UsageError, float_list, int_list, names_arg, print_json
 from ._runs import read_cli_runs
 
 __all__ = ["register"]
@@ -13,6 +13,8 @@ DEFAULT_DELAYS = "48,96,192,288"
 
 def register(sub):
     """Add the `evaluate` subcommand."""
+    from ._common import deprecated_alias
+
     from ..predictors import names
 
     p = sub.add_parser(

@@ -4,7 +4,7 @@ delays, with a table and an HTML report."""
 import math
 import os
 
-from ._common import UsageError, deprecated_alias, names_arg, print_json, seeds_arg
+from ._common import UsageError, names_arg, print_json, seeds_arg
 from .simulate import add_setup_args, progress_bar, setup_from_args
 
 __all__ = ["register", "parse_delays", "format_summary"]
@@ -55,6 +55,8 @@ def format_summary(result):
 
 def register(sub):
     """Add the `experiment` subcommand."""
+    from ._common import deprecated_alias
+
     from ..sim.experiment import COMPENSATORS
     from ..sim.tasks import TASKS
 

@@ -4,7 +4,7 @@ import math
 import sys
 from pathlib import Path
 
-from ._common import UsageError, deprecated_alias, float_list, print_json
+from ._common import UsageError, float_list, print_json
 
 __all__ = ["register"]
 
@@ -56,6 +56,8 @@ def _finite(obj):
 
 def register(sub):
     """Add the `loop` subcommand (with its optional `compare` action)."""
+    from ._common import deprecated_alias
+
     import argparse
 
     p = sub.add_parser(

@@ -4,13 +4,15 @@ recordings in the format the offline evaluation reads."""
 import math
 import os
 
-from ._common import UsageError, deprecated_alias, print_json
+from ._common import UsageError, print_json
 
 __all__ = ["register", "add_setup_args", "setup_from_args", "progress_bar"]
 
 
 def add_setup_args(p):
     """The aircraft/pilot options shared by ``simulate``, ``experiment`` and ``demo``."""
+    from ._common import deprecated_alias
+
     from ..sim.aircraft import AIRCRAFT
 
     p.add_argument("--aircraft", default="737",
@@ -81,6 +83,8 @@ class progress_bar:
 
 def register(sub):
     """Add the `simulate` subcommand."""
+    from ._common import deprecated_alias
+
     from ..sim.tasks import TASKS
 
     p = sub.add_parser(

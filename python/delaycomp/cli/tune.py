@@ -5,7 +5,7 @@ import math
 import os
 import sys
 
-from ._common import UsageError, deprecated_alias, float_list, print_json
+from ._common import UsageError, float_list, print_json
 from ._runs import add_run_arguments, read_cli_runs
 
 __all__ = ["register", "format_candidates"]
@@ -16,6 +16,8 @@ AXIS_FORMATS = ("ulog", "dataflash", "jsbsim", "fgnetfdm-record")
 
 def register(sub):
     """Add the `tune` subcommand."""
+    from ._common import deprecated_alias
+
     p = sub.add_parser(
         "tune",
         help="search every causal predictor and its tuning on recorded runs; recommend one per axis",
