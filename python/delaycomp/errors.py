@@ -4,7 +4,7 @@ ValueError`` keeps working."""
 import functools
 from contextlib import contextmanager
 
-__all__ = ["DelaycompError", "DesignError", "DataError", "with_source", "naming", "naming_run"]
+__all__ = ["DelaycompError", "DesignError", "DataError", "MissingDependencyError", "with_source", "naming", "naming_run"]
 
 
 class DelaycompError(Exception):
@@ -83,3 +83,6 @@ def naming_run(func):
             return func(run, *args, **kwargs)
 
     return wrapper
+class MissingDependencyError(DelaycompError, ImportError):
+    """An optional dependency is not installed; the message names the ``pip install``
+    that brings it (see :func:`delaycomp.optional.require`)."""

@@ -174,7 +174,8 @@ def _read_ulog(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERANCE, s
     attitude gap longer than ``max_gap_frames``, or time stamps in bursts that
     make the median interval tiny, raise a DataError.
     """
-    from pyulog import ULog
+    from .optional import require
+    ULog = require("pyulog", "reading PX4 ULog files").ULog
 
     limits = as_limits(limits)
     path_s, size = _check_log(path, axis, limits)
@@ -362,7 +363,8 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
     per bad byte) are silenced (:func:`delaycomp.readlimits.quiet_library`). The grid
     is bounded by ``limits`` as for ULog.
     """
-    from pymavlink import mavutil
+    from .optional import require
+    mavutil = require("pymavlink.mavutil", "reading ArduPilot dataflash logs")
 
     limits = as_limits(limits)
     path_s, size = _check_log(path, axis, limits)

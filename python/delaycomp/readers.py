@@ -274,7 +274,8 @@ def _read_mat(path, mapping=None, tol=DEFAULT_UNIFORM_TOLERANCE, axis=None, time
 def _read_parquet(path, mapping=None, tol=DEFAULT_UNIFORM_TOLERANCE, axis=None, time_unit="auto", frame_s=None,
                   limits=None, **_):
     """Parquet with a column mapping (read with pyarrow), as a CSV table."""
-    import pyarrow.parquet as pq
+    from .optional import require
+    pq = require("pyarrow.parquet", "reading Parquet files")
 
     path_s, size = check_regular_file(path, limits)
     if size == 0:
