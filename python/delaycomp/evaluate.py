@@ -4,7 +4,6 @@ compare with the undelayed signal; sweeps over predictors, delays and runs."""
 import ctypes
 import math
 import warnings
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -417,7 +416,8 @@ class Evaluation:
 
 
 def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s=None, options=None,
-             spike_mu=DEFAULT_SPIKE_MU, jobs=2, progress=True, spectra=False, designs=()):
+             spike_mu=DEFAULT_SPIKE_MU, jobs=2, progress=True, spectra=False, designs=(), cluster=None,
+             records_parquet=None, keep_records=True):
     """Sweep predictors x delays x runs, in parallel over processes.
 
     Parameters
@@ -447,6 +447,20 @@ def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s
         ``design:<file stem>`` (:func:`delaycomp.predictors.design_spec`).
     jobs : int, optional
         Worker processes (default 2; 1 runs in this process).
+    cluster : str or distributed.Client, optional
+        Run the runs on Dask instead of the process pool: ``'local:N'``, a
+        scheduler address ``'tcp://HOST:PORT'``, or a Client/cluster object
+        (:func:`delaycomp.backends.parse_cluster`, docs/distributed.md). The
+        records are the same bit for bit on every backend; a run whose task
+        fails twice stops the sweep with :class:`delaycomp.backends.TaskFailed`.
+    records_parquet : path, optional
+        A new directory to which each run's records are written as soon as the
+        run is done (``part-<i>.parquet``, :mod:`delaycomp.recordstore`).
+    keep_records : bool, optional
+        Keep the records in the returned Evaluation (default). False, with
+        ``records_parquet``, keeps the client's memory flat on big sweeps: the
+        Evaluation then has no records (``config['records_parquet']`` names the
+        dataset; :func:`delaycomp.recordstore.summary` makes its tables).
     progress : bool, optional
         A rich progress bar on stderr.
     spectra : bool, optional
@@ -493,32 +507,31 @@ def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s
                 raise DesignError(f"delays_frames must be whole numbers >= 1, got {d!r}")
         per_run = [tuple(int(d) for d in delays_frames)] * len(runs)
     jobs = max(1, int(jobs))
+    if not keep_records and records_parquet is None:
+        raise DesignError("keep_records=False needs records_parquet (the records would be lost)")
     # import the design modules (python-control, ~2 s) once here, before forking workers
     from . import mcfarland, statespace  # noqa: F401
+    from .backends import run_tasks
+
+    sink = None
+    if records_parquet is not None:
+        from . import recordstore
+
+        sink = recordstore.prepare_directory(records_parquet)
     results = [None] * len(runs)
     prog = _Progress(len(runs), progress)
     args = [(r, predictors, d, warmup_s, o, spike_mu, spectra, specs) for r, d, o in zip(runs, per_run, run_options)]
-    if jobs == 1 or len(runs) == 1:
-        with prog, _single_thread_blas():
-            for i, a in enumerate(args):
-                results[i] = _unit(*a)
-                prog.advance(runs[i].name)
-    else:
-        import multiprocessing as mp
-
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=min(jobs, len(runs)), mp_context=ctx, initializer=_worker_init) as ex:
-            # submit (and so fork the workers) before the progress bar starts its thread
-            futs = {ex.submit(_unit, *a): i for i, a in enumerate(args)}
-            with prog:
-                for fut in as_completed(futs):
-                    i = futs[fut]
-                    results[i] = fut.result()
-                    prog.advance(runs[i].name)
-    for res, req in zip(results, requested):
-        for rec in res:
-            # what was asked before the snapping to whole frames (None when asked in frames)
-            rec["delay_ms_requested"] = req.get(rec["delay_frames"])
+    # the workers start (the pool forks) on entering run_tasks, before the progress bar starts its thread
+    with _single_thread_blas(), run_tasks(_unit, args, [r.name for r in runs], cluster=cluster, jobs=jobs,
+                                          initializer=_worker_init) as tasks, prog:
+        for i, res in tasks:
+            for rec in res:
+                # what was asked before the snapping to whole frames (None when asked in frames)
+                rec["delay_ms_requested"] = requested[i].get(rec["delay_frames"])
+            if sink is not None:
+                recordstore.write_part(sink, i, res)
+            results[i] = res if keep_records else ()
+            prog.advance(runs[i].name)
     records = tuple(rec for res in results for rec in res)
     config = {
         "warmup_s": warmup_s,
@@ -533,6 +546,8 @@ def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s
     }
     if identified is not None:
         config["identified"] = identified
+    if sink is not None:
+        config["records_parquet"] = str(sink)
     return Evaluation(records=records, predictors=predictors, config=config)
 
 

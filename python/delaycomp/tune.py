@@ -962,7 +962,11 @@ def _tune_unit(runs, delay_ms, axis, kwargs):
         return tune_axis(runs, delay_ms, axis=axis, **kwargs)
 
 
-def tune_delays(runs_by_axis, delays_ms, jobs=2, progress=None, **kwargs):
+def _tune_here(runs, delay_ms, axis, kwargs):
+    return tune_axis(runs, delay_ms, axis=axis, **kwargs)
+
+
+def tune_delays(runs_by_axis, delays_ms, jobs=2, progress=None, cluster=None, **kwargs):
     """:func:`tune` at several delays, the (axis, delay) searches spread over
     ``jobs`` worker processes (results identical to running them in turn).
 
@@ -976,6 +980,10 @@ def tune_delays(runs_by_axis, delays_ms, jobs=2, progress=None, **kwargs):
         Worker processes (1: in this process).
     progress : callable, optional
         Called with ``(done, total)`` as searches finish.
+    cluster : str or distributed.Client, optional
+        Run the searches on Dask instead (``'local:N'``, ``'tcp://HOST:PORT'``,
+        a Client or cluster object: :func:`delaycomp.backends.parse_cluster`);
+        results identical to the process pool's.
     **kwargs
         Passed to :func:`tune_axis`.
 
@@ -988,25 +996,18 @@ def tune_delays(runs_by_axis, delays_ms, jobs=2, progress=None, **kwargs):
         runs_by_axis = {"y": list(runs_by_axis)}
     units = [(d, axis) for d in delays_ms for axis in runs_by_axis]
     done = {}
-    if int(jobs) <= 1 or len(units) == 1:
-        for i, (d, axis) in enumerate(units):
-            done[(d, axis)] = tune_axis(runs_by_axis[axis], d, axis=axis, **kwargs)
+    from .backends import run_tasks, runs_here
+    from .evaluate import _worker_init
+
+    # in this process the warnings are shown, as a direct call of tune_axis would
+    fn = _tune_here if runs_here(cluster, jobs, len(units)) else _tune_unit
+    args = [(runs_by_axis[axis], d, axis, kwargs) for d, axis in units]
+    names = [f"{axis} at {d:g} ms" for d, axis in units]
+    with run_tasks(fn, args, names, cluster=cluster, jobs=jobs, initializer=_worker_init) as tasks:
+        for k, (i, res) in enumerate(tasks):
+            done[units[i]] = res
             if progress:
-                progress(i + 1, len(units))
-    else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        from .evaluate import _worker_init
-
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=min(int(jobs), len(units)), mp_context=ctx,
-                                 initializer=_worker_init) as ex:
-            futs = {ex.submit(_tune_unit, runs_by_axis[axis], d, axis, kwargs): (d, axis) for d, axis in units}
-            for k, fut in enumerate(as_completed(futs)):
-                done[futs[fut]] = fut.result()
-                if progress:
-                    progress(k + 1, len(units))
+                progress(k + 1, len(units))
     return [TuneResult(axes=tuple(done[(d, axis)] for axis in runs_by_axis)) for d in delays_ms]
 
 

@@ -25,8 +25,14 @@ class UsageError(Exception):
 
 def run_handler(parser, args):
     """Run ``args.func(args)``; map user errors to exit 2 and one stderr line."""
+    from ..backends import TaskFailed
+
     try:
         rc = args.func(args)
+    except TaskFailed as e:
+        # a task that failed twice is a failure (1), not a usage error
+        print(f"delaycomp {args.command}: error: {str(e).strip().splitlines()[0]}", file=sys.stderr)
+        return 1
     except (UsageError, DelaycompError, FileNotFoundError, IsADirectoryError, PermissionError) as e:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         print(f"delaycomp {args.command}: error: {msg}", file=sys.stderr)

@@ -3,6 +3,7 @@
 import math
 import sys
 
+from ._cluster import add_cluster_argument, cluster_arg
 from ._common import UsageError, float_list, int_list, names_arg, print_json
 from ._runs import read_cli_runs
 
@@ -87,6 +88,11 @@ def register(sub):
     p.add_argument("--warmup", type=float, default=None, metavar="S", help="warm-up excluded from the metrics in s (default: 2 t_d + 1 s)")
     p.add_argument("--mu", type=float, default=2.5, help="spike threshold mu of Eq. (4.1) for the spike count (default: 2.5)")
     p.add_argument("--jobs", type=int, default=2, metavar="N", help="worker processes (default: 2)")
+    add_cluster_argument(p)
+    p.add_argument("--records-parquet", default=None, metavar="DIR",
+                   help="write each run's records to DIR/part-<i>.parquet as soon as it is done (a new directory); "
+                        "without --json, -o or --csv the records are not kept in memory and the tables are read "
+                        "back from DIR (docs/distributed.md)")
     p.add_argument("--json", action="store_true", help="print the records as one JSON list")
     p.add_argument("-o", "--output", default=None, metavar="REPORT.html", help="write a self-contained HTML report")
     p.add_argument("--csv", default=None, metavar="FILE", help="write the tidy table as CSV")
@@ -156,11 +162,13 @@ def _run(args):
         raise UsageError(f"--delay-frames must be >= 1, got {args.delay_frames}")
     if args.delays is not None and any(d <= 0 for d in args.delays):
         raise UsageError(f"--delays must be > 0 ms, got {args.delays}")
+    cluster = cluster_arg(args)
     runs = read_cli_runs(args, command="evaluate")
     delays_ms = tuple(args.delays) if args.delays else DEFAULT_DELAYS_MS
     options = predictor_options(args.config, args.option)
     if args.reference_model:
         options["reference_model"] = args.reference_model
+    keep = not args.records_parquet or bool(args.json or args.output or args.csv)
     if args.delay_frames is None:
         # the rounding to whole frames, shown for the first run's frame
         T = runs[0].frame_s
@@ -178,10 +186,21 @@ def _run(args):
         jobs=args.jobs,
         progress=not args.no_progress and not args.json and sys.stderr.isatty(),
         designs=args.design,
+        cluster=cluster,
+        records_parquet=args.records_parquet,
+        keep_records=keep,
     )
-    for name, why in ev.unavailable().items():
+    summary = None
+    unavailable, poor = ev.unavailable(), ev.poor_fits()
+    if not keep:
+        from ..recordstore import scan
+
+        summary, unavailable, poor = scan(args.records_parquet, predictors=ev.predictors)
+    if args.records_parquet:
+        print(f"delaycomp evaluate: wrote the records to {args.records_parquet}", file=sys.stderr)
+    for name, why in unavailable.items():
         print(f"delaycomp evaluate: warning: {name}: {why}", file=sys.stderr)
-    for run, r2 in ev.poor_fits().items():
+    for run, r2 in poor.items():
         print(f"delaycomp evaluate: warning: {run}: the smooth fit (4th-order polynomial + 13 sinusoids) explains "
               f"only {100 * r2:.0f} % of y; effective_prediction_ms (the report's fit method) is unreliable there, "
               f"read effective_prediction_align_ms", file=sys.stderr)
@@ -195,16 +214,16 @@ def _run(args):
     if args.json:
         print_json(ev.to_records())
     else:
-        _print_tables(ev)
+        _print_tables(ev, summary)
     return 0
 
 
-def _print_tables(ev):
+def _print_tables(ev, summary=None):
     from rich.console import Console
     from rich.table import Table
 
     con = Console()
-    s = ev.summary()
+    s = ev.summary() if summary is None else summary
     delays = sorted(s["delay_ms"].unique())
     for title, metric, fmt in (
         ("Effective prediction (ms), report's fit method: mean (std) across runs (Table 5.1 layout)",

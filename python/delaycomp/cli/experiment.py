@@ -4,6 +4,7 @@ delays, with a table and an HTML report."""
 import math
 import os
 
+from ._cluster import add_cluster_argument, cluster_arg
 from ._common import UsageError, names_arg, print_json, seeds_arg
 from .simulate import add_setup_args, progress_bar, setup_from_args
 
@@ -80,6 +81,7 @@ def register(sub):
     p.add_argument("-o", "--output", default="out/experiment", metavar="DIR",
                    help="output directory (default out/experiment)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    add_cluster_argument(p)
     p.add_argument("--json", action="store_true", help="print one JSON document (summary and tidy records)")
     add_setup_args(p)
     p.set_defaults(func=_run)
@@ -100,6 +102,7 @@ def _run(args):
         raise UsageError(f"--band: need LOW,HIGH with 0 <= LOW < HIGH, got {args.band!r}")
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    cluster = cluster_arg(args)
     if args.aircraft == "eq-2.11" and args.task == "pitch-tracking":
         raise UsageError("--aircraft eq-2.11 has only the roll axis; use a roll task")
     setup = setup_from_args(args)
@@ -115,7 +118,7 @@ def _run(args):
     n_jobs = len(seeds) * (1 + (len([d for d in delays if round(d / 1e3 / setup.frame_s) > 0])) * len(comps))
     with progress_bar("closed loop", n_jobs, enabled=not args.json) as bar:
         res = run_experiment(setup, args.task, delays, comps, seeds, band_hz=band, jobs=args.jobs, progress=bar,
-                             async_delays_s=pat)
+                             async_delays_s=pat, cluster=cluster)
     os.makedirs(args.output, exist_ok=True)
     csv = os.path.join(args.output, "experiment.csv")
     res.table.to_csv(csv, index=False)

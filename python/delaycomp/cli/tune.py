@@ -5,6 +5,7 @@ import math
 import os
 import sys
 
+from ._cluster import add_cluster_argument, cluster_arg
 from ._common import UsageError, float_list, print_json
 from ._runs import add_run_arguments, read_cli_runs
 
@@ -50,6 +51,7 @@ def register(sub):
     p.add_argument("--report", default=None, metavar="TUNE.html", help="write a self-contained HTML report")
     p.add_argument("--jobs", type=int, default=2, metavar="N",
                    help="worker processes over the (axis, delay) searches (default 2)")
+    add_cluster_argument(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
 
@@ -117,6 +119,7 @@ def _run(args):
         raise UsageError(f"--delay-ms must be > 0, got {args.delay_ms}")
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    cluster_arg(args)
     if args.top < 1:
         raise UsageError(f"--top must be >= 1, got {args.top}")
     if not (args.mu > 0):
@@ -171,7 +174,7 @@ def _tune_with_progress(runs_by_axis, delays_ms, refs, args, show):
     from ..tune import tune_delays
 
     kw = dict(reference_models=refs, identify=not args.no_identify, quick=args.quick, spike_mu=args.mu,
-              jobs=args.jobs)
+              jobs=args.jobs, cluster=cluster_arg(args))
     if not show:
         return tune_delays(runs_by_axis, delays_ms, **kw)
     from rich.console import Console

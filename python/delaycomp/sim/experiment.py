@@ -3,7 +3,6 @@ and their metrics (tracking RMSE, stick PSD, crossover and phase margin from dat
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import math
 import os
@@ -532,7 +531,7 @@ class ExperimentResult:
 
 def run_experiment(setup=None, task="roll-tracking", delays_ms=(0, 100, 200, 300),
                    compensators=("none", "mcfarland", "mcfarland-sr", "sa", "state-space"), seeds=(1, 2),
-                   band_hz=DEFAULT_BAND_HZ, jobs=1, progress=None, prepared=None, async_delays_s=()):
+                   band_hz=DEFAULT_BAND_HZ, jobs=1, progress=None, prepared=None, async_delays_s=(), cluster=None):
     """Fly ``task`` at each added delay with each compensator and each seed.
 
     Delays in ms round to whole frames. At 0 ms every compensator is the identity, so the
@@ -550,6 +549,10 @@ def run_experiment(setup=None, task="roll-tracking", delays_ms=(0, 100, 200, 300
         Worker processes (1 = in this process).
     progress : callable or None
         ``progress(done, total)`` after each run.
+    cluster : str or distributed.Client, optional
+        Fly the runs on Dask instead (``'local:N'``, ``'tcp://HOST:PORT'``, a
+        Client or cluster object: :func:`delaycomp.backends.parse_cluster`);
+        the table is the same bit for bit as the process pool's.
     prepared : Prepared, optional
         Reuse an identification.
     async_delays_s : sequence of float
@@ -583,23 +586,23 @@ def run_experiment(setup=None, task="roll-tracking", delays_ms=(0, 100, 200, 300
                 jobs_list.append((prepared, task, int(sd), n, c, tuple(band_hz), i == 0, tuple(async_delays_s)))
     rows, examples, bins = [], {}, {}
     total = len(jobs_list)
-    with contextlib.ExitStack() as stack:
-        if jobs > 1 and total > 1:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
+    from ..backends import run_tasks
+    from ..evaluate import _worker_init
 
-            ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-            ex = stack.enter_context(ProcessPoolExecutor(max_workers=int(jobs), mp_context=ctx))
-            results = ex.map(_job, jobs_list, chunksize=1)
-        else:
-            results = map(_job, jobs_list)
-        for i, (row, r, b) in enumerate(results):
-            rows.append(row)
-            bins.setdefault((row["compensator"], row["delay_frames"]), []).append(b)
-            if r is not None:
-                examples[(row["compensator"], row["delay_frames"])] = r
+    names = [f"{j[4]} at {j[3]} frames, seed {j[2]}" for j in jobs_list]
+    results = [None] * total
+    with run_tasks(_job, [(j,) for j in jobs_list], names, cluster=cluster, jobs=jobs,
+                   initializer=_worker_init) as tasks:
+        for k, (i, res) in enumerate(tasks):
+            results[i] = res
             if progress:
-                progress(i + 1, total)
+                progress(k + 1, total)
+    # in the order of jobs_list whatever the backend, so the pooled means are the same bit for bit
+    for row, r, b in results:
+        rows.append(row)
+        bins.setdefault((row["compensator"], row["delay_frames"]), []).append(b)
+        if r is not None:
+            examples[(row["compensator"], row["delay_frames"])] = r
     # The undelayed run is the same for every compensator (all are the identity at 0).
     out = []
     for row in rows:
