@@ -186,7 +186,8 @@ def test_dask_workers_are_initialized(client):
         assert all(r in ([], [1]) for _, r in tasks)
 
 
-def test_unreachable_scheduler_is_a_clear_error():
+def test_unreachable_scheduler_is_a_clear_error(monkeypatch):
+    monkeypatch.setattr(B, "CONNECT_TIMEOUT_S", 1.0)
     with pytest.raises(DesignError, match="cannot reach the scheduler"):
         with B.run_tasks(_square, [(1,), (2,)], cluster="tcp://127.0.0.1:9"):
             pass
@@ -327,8 +328,15 @@ def test_cli_bad_cluster_is_a_usage_error(tmp_path):
     p = _cli("evaluate", "x.csv", "--cluster", "localhost:8786")
     assert p.returncode == 2 and "--cluster" in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
-    p = _cli("tune", "x.csv", "--delay-ms", "100", "--cluster", "local:0")
-    assert p.returncode == 2 and "--cluster" in p.stderr and "Traceback" not in p.stderr
+    import argparse
+
+    from delaycomp.cli._cluster import cluster_arg
+    from delaycomp.cli._common import UsageError
+
+    with pytest.raises(UsageError, match="--cluster: .*local:N"):
+        cluster_arg(argparse.Namespace(cluster="local:0"))
+    assert cluster_arg(argparse.Namespace(cluster="local:2")) == "local:2"
+    assert cluster_arg(argparse.Namespace(cluster=None)) is None
 
 
 def test_cli_task_failed_exits_1_with_one_line(capsys):

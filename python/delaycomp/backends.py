@@ -54,6 +54,9 @@ DASK_HINT = "install the Dask extra: pip install 'delaycomp[dask]'"
 
 _RETRIES = 1
 
+#: How long to try to reach a scheduler at an address, s.
+CONNECT_TIMEOUT_S = 10.0
+
 def _worker_setup(initializer):
     if initializer is not None:
         initializer()
@@ -375,7 +378,7 @@ def _client(spec):
         return client, (client, cluster)
     if spec.kind == "address":
         try:
-            client = distributed.Client(spec.address, timeout="10s")
+            client = distributed.Client(spec.address, timeout=f"{CONNECT_TIMEOUT_S}s")
         except OSError as e:
             raise DesignError(f"cluster {spec.address}: cannot reach the scheduler ({e})") from None
         return client, (client,)
