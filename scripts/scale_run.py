@@ -75,6 +75,7 @@ class RssSampler:
 
     def __enter__(self):
         self.peak = rss_mb()
+        self.samples = [(time.perf_counter(), self.peak)]
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._run, daemon=True)
         self._t.start()
@@ -82,7 +83,18 @@ class RssSampler:
 
     def _run(self):
         while not self._stop.wait(0.05):
-            self.peak = max(self.peak, rss_mb())
+            r = rss_mb()
+            self.peak = max(self.peak, r)
+            self.samples.append((time.perf_counter(), r))
+
+    def at_fractions(self, fractions=(0.25, 0.5, 0.75, 1.0)):
+        """RSS (MB) at these fractions of the sampled time: flat if the records are not kept."""
+        t0, t1 = self.samples[0][0], self.samples[-1][0]
+        out = []
+        for f in fractions:
+            t = t0 + f * (t1 - t0)
+            out.append(next(r for tt, r in self.samples if tt >= t - 1e-9))
+        return out
 
     def __exit__(self, *exc):
         self._stop.set()
@@ -106,6 +118,10 @@ def scale(runs, preds, workers, out_dir):
     client = distributed.Client(cluster)
     startup = time.perf_counter() - t0
     try:
+        # what the first Parquet write imports (pyarrow, pandas) is counted before the sweep
+        import pandas  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
+
         load0 = load()
         rss0 = rss_mb()
         tracemalloc.start()
@@ -127,7 +143,7 @@ def scale(runs, preds, workers, out_dir):
     assert n_rec == n_eval and ev.records == (), (n_rec, n_eval)
     size_mb = sum(f.stat().st_size for f in files) / 2**20
     return dict(workers=workers, startup_s=startup, wall_s=wall, eval_per_s=n_eval / wall, rss0_mb=rss0,
-                rss_peak_mb=rs.peak, py_peak_mb=py_peak / 2**20, load_before=load0, load_after=load(),
+                rss_peak_mb=rs.peak, rss_quarters=rs.at_fractions(), py_peak_mb=py_peak / 2**20, load_before=load0, load_after=load(),
                 parts=len(files), parquet_mb=size_mb, n_eval=n_eval)
 
 
@@ -183,7 +199,8 @@ def main():
             rows.append(r)
             print(f"LocalCluster({w}): start-up {r['startup_s']:.1f} s, sweep {r['wall_s']:.1f} s, "
                   f"{r['eval_per_s']:.0f} evaluations/s; client RSS {r['rss0_mb']:.0f} MB before, peak "
-                  f"{r['rss_peak_mb']:.0f} MB; Python allocations peak {r['py_peak_mb']:.1f} MB; {r['parts']} Parquet "
+                  f"{r['rss_peak_mb']:.0f} MB (at 1/4, 1/2, 3/4, end of the sweep: "
+                  f"{', '.join(f'{x:.0f}' for x in r['rss_quarters'])}); Python allocations peak {r['py_peak_mb']:.1f} MB; {r['parts']} Parquet "
                   f"parts, {r['parquet_mb']:.1f} MB; load {r['load_before']} -> {r['load_after']}", flush=True)
         by = {r["workers"]: r for r in rows}
         if 1 in by and 2 in by:
@@ -202,11 +219,13 @@ def main():
         print(f"records kept in memory: {per:.0f} bytes each (tracemalloc) -> {per * n_full / 2**20:.0f} MB for "
               f"this sweep, {per * 1e4 * len(DELAYS_FRAMES) * len(preds) / 2**20:.0f} MB for 10^4 recordings; "
               f"streamed to Parquet instead")
-        print(f"| workers | sweep (s) | evaluations/s | client peak RSS (MB) | client Python peak (MB) | load before -> after |")
-        print("|---|---|---|---|---|---|")
+        print(f"| workers | evaluations | sweep (s) | evaluations/s | client RSS before / peak (MB) | RSS at 1/4, 1/2, "
+              f"3/4, end (MB) | client Python peak (MB) | load before -> after |")
+        print("|---|---|---|---|---|---|---|---|")
         for r in rows:
-            print(f"| {r['workers']} | {r['wall_s']:.1f} | {r['eval_per_s']:.0f} | {r['rss_peak_mb']:.0f} "
-                  f"(before: {r['rss0_mb']:.0f}) | {r['py_peak_mb']:.1f} | {r['load_before']} -> {r['load_after']} |")
+            print(f"| {r['workers']} | {r['n_eval']} | {r['wall_s']:.1f} | {r['eval_per_s']:.0f} | {r['rss0_mb']:.0f} / "
+                  f"{r['rss_peak_mb']:.0f} | {', '.join(f'{x:.0f}' for x in r['rss_quarters'])} | {r['py_peak_mb']:.1f} | "
+                  f"{r['load_before']} -> {r['load_after']} |")
         print(f"peak RSS of this process since start (getrusage): "
               f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
         return 0 if all(ok for ok, _ in verdict.values()) else 1

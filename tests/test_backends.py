@@ -106,6 +106,12 @@ def _bad_input(marker_dir, i):
     return i
 
 
+def _dies(i):
+    if i == 1:
+        os._exit(3)
+    return i
+
+
 def _blas_threads():
     from threadpoolctl import threadpool_info
 
@@ -176,6 +182,12 @@ def test_an_input_error_is_raised_as_it_is_without_retry(kind, client, tmp_path)
         with B.run_tasks(_bad_input, [(str(tmp_path), i) for i in range(3)], **_kw(kind, client)) as tasks:
             list(tasks)
     assert len(list(tmp_path.glob("bad-1-*"))) == 1
+
+
+def test_a_dead_pool_worker_is_reported():
+    with pytest.raises(B.TaskFailed, match="failed after 1 attempt: RuntimeError: a worker process died"):
+        with B.run_tasks(_dies, [(i,) for i in range(3)], [f"r{i}" for i in range(3)], jobs=2) as tasks:
+            list(tasks)
 
 
 def test_dask_workers_are_initialized(client):

@@ -41,6 +41,7 @@ import functools
 import itertools
 import multiprocessing as mp
 import re
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -65,15 +66,16 @@ def _worker_setup(initializer):
 class TaskFailed(DelaycompError, RuntimeError):
     """A task failed on its retry too (or its worker died): names the task
     (its run) and the cause, which is also ``__cause__`` and ``cause``;
-    ``attempts`` is how often it ran (None when Dask lost its worker)."""
+    ``attempts`` is how often it ran (None when Dask lost its workers, the
+    cause's message says how often, or cancelled it)."""
 
     def __init__(self, name, cause, attempts):
         self.name = name
         self.cause = cause
         self.attempts = attempts
         what = f"{type(cause).__name__}: {cause}" if str(cause) else type(cause).__name__
-        tries = f"after {attempts} attempts" if attempts else "(its worker was lost repeatedly)"
-        super().__init__(f"task {name!r} failed {tries}: {what}")
+        tries = f" after {attempts} attempt{'s' if attempts != 1 else ''}" if attempts else ""
+        super().__init__(f"task {name!r} failed{tries}: {what}")
 
     def __reduce__(self):
         return (type(self), (self.name, self.cause, self.attempts))
@@ -331,7 +333,7 @@ def _pool(fn, args, names, jobs, initializer, window):
                         for j in itertools.islice(todo, 1):
                             live[ex.submit(_guarded, fn, *args[j])] = (j, 1)
                     elif isinstance(e, BrokenProcessPool):
-                        # the pool cannot run anything more: say which task was running
+                        # the pool cannot run anything more: name a task that was in flight
                         raise TaskFailed(names[i], RuntimeError(f"a worker process died ({e})"), attempt) from e
                     elif attempt <= _RETRIES:
                         live[ex.submit(_guarded, fn, *args[i])] = (i, attempt + 1)
@@ -401,7 +403,7 @@ def _dask(fn, args, names, spec, initializer, window):
         nthreads = sum(client.nthreads().values()) or 1
         window = int(window or max(8, 4 * nthreads))
         # unique keys per call: a rerun of the same sweep is not served from an old result
-        salt = tokenize(fn, len(args), id(args), distributed.utils.time())
+        salt = tokenize(fn, len(args), id(args), time.time_ns())
         todo = iter(range(len(args)))
         index = {}
 
@@ -416,6 +418,8 @@ def _dask(fn, args, names, spec, initializer, window):
             yield _STARTED
             for fut in ac:
                 i = index.pop(fut.key)
+                if fut.status == "cancelled":
+                    raise TaskFailed(names[i], RuntimeError("cancelled on the cluster"), None)
                 if fut.status != "finished":
                     e = fut.exception()
                     # Dask retried it already (retries=1), or the worker was lost too often
