@@ -2,7 +2,9 @@
 predictor of evaluate's default set, through ``delaycomp.evaluate.evaluate`` on a
 Dask LocalCluster of 2 workers and of 1 worker, records streamed to Parquet
 (``records_parquet``, ``keep_records=False``); then the same sweep's results on
-fewer recordings compared bit for bit across serial, process pool and Dask.
+fewer recordings compared bit for bit across serial, process pool and Dask
+(every field except the four from the smooth fit, whose differences are printed:
+see docs/distributed.md, "Bit for bit").
 
 The recordings (stated model, deterministic from the seed = the recording's
 index): the plant of the CPHS 2017 tracking runs, y'' = u - y' (Euler at
@@ -44,6 +46,10 @@ from delaycomp.runs import Run
 
 T = 1 / 60
 DELAYS_FRAMES = tuple(range(3, 19))  # 16 delays, 50 to 300 ms at 60 Hz
+
+#: Fields from the smooth fit, whose Levenberg-Marquardt refine is not reproducible bit for bit
+#: even within one process (delaycomp.backends, docs/distributed.md): reported, not required.
+FIT_FIELDS = ("fit_floor", "fit_r2", "gain_error_fit", "effective_prediction_ms")
 
 
 def recording(seed, seconds):
@@ -164,8 +170,10 @@ def compare(runs, preds):
     verdict = {}
     for label, recs in out.items():
         diff = [(r["run"], r["predictor"], r["delay_frames"], k) for a, r in zip(ref, recs) for k in RECORD_KEYS
-                if not same(a[k], r[k])]
-        verdict[label] = (len(recs) == len(ref) and not diff, diff[:3])
+                if k not in FIT_FIELDS and not same(a[k], r[k])]
+        rel = [abs(a[k] - r[k]) / max(abs(a[k]), 1e-300) for a, r in zip(ref, recs) for k in FIT_FIELDS
+               if isinstance(a[k], float) and a[k] == a[k] and not same(a[k], r[k])]
+        verdict[label] = (len(recs) == len(ref) and not diff, diff[:3], len(rel), max(rel, default=0.0))
     return ref, verdict
 
 
@@ -213,8 +221,11 @@ def main():
         cur, _ = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         per = cur / len(kept)
-        for label, (ok, diff) in verdict.items():
-            print(f"  {label:<17} {'identical to serial in every field' if ok else 'DIFFERS: ' + str(diff)}")
+        for label, (ok, diff, n_fit, rel) in verdict.items():
+            what = (f"identical to serial in the {len(RECORD_KEYS) - len(FIT_FIELDS)} other fields of every record"
+                    if ok else "DIFFERS: " + str(diff))
+            print(f"  {label:<17} {what}; smooth-fit fields: {n_fit} of {len(ref) * len(FIT_FIELDS)} differ, "
+                  f"largest relative difference {rel:.1e}")
         n_full = len(runs) * len(DELAYS_FRAMES) * len(preds)
         print(f"records kept in memory: {per:.0f} bytes each (tracemalloc) -> {per * n_full / 2**20:.0f} MB for "
               f"this sweep, {per * 1e4 * len(DELAYS_FRAMES) * len(preds) / 2**20:.0f} MB for 10^4 recordings; "
@@ -228,7 +239,7 @@ def main():
                   f"{r['load_before']} -> {r['load_after']} |")
         print(f"peak RSS of this process since start (getrusage): "
               f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
-        return 0 if all(ok for ok, _ in verdict.values()) else 1
+        return 0 if all(v[0] for v in verdict.values()) else 1
     finally:
         if not args.keep:
             shutil.rmtree(base, ignore_errors=True)
