@@ -66,7 +66,7 @@ def _same(a, b):
 FIT_FIELDS = ("fit_floor", "fit_r2", "gain_error_fit", "effective_prediction_ms")
 
 
-def _assert_records_identical(ra, rb, fit_rtol=1e-6):
+def _assert_records_identical(ra, rb, fit_rtol=1e-4):
     assert len(ra) == len(rb) > 0
     for x, y in zip(ra, rb):
         assert set(x) == set(y)

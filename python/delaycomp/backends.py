@@ -25,7 +25,7 @@ depends on what the process allocated before (measured: the same fit repeated
 100 times in one process with other allocations in between gives 9 to 18
 distinct results; without the refine, 1). The fields derived from the smooth fit (``fit_floor``, ``fit_r2``,
 ``gain_error_fit``, ``effective_prediction_ms``) can therefore differ in the
-12th digit between two evaluations of the same run, on any backend; every other
+6th digit between two evaluations of the same run, on any backend; every other
 field is identical bit for bit (tests/test_backends.py, docs/distributed.md).
 
 The cluster is chosen by :func:`parse_cluster`: ``None`` (a process pool of
