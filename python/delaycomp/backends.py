@@ -20,10 +20,11 @@ data, and the results are put back in the sweep's order, so nothing depends
 on the backend itself. One step of the metrics is not reproducible even in a
 single process, however: the Levenberg-Marquardt refine of
 :func:`delaycomp.metrics.fit_smooth` (``scipy.optimize.least_squares``, method
-``'lm'``) rounds differently with the alignment of its temporaries, which
-depends on what the process allocated before (measured: the same fit repeated
-100 times in one process with other allocations in between gives 9 to 18
-distinct results; without the refine, 1). The fields derived from the smooth fit (``fit_floor``, ``fit_r2``,
+``'lm'``) gives results that depend on the heap's state, i.e. on what the
+process allocated before (most likely through the memory alignment of its
+temporaries; measured: the same fit repeated 100 times in one process with
+other allocations in between gives 9 to 18 distinct results, without the
+refine 1; fixing glibc's mmap threshold reduces it). The fields derived from the smooth fit (``fit_floor``, ``fit_r2``,
 ``gain_error_fit``, ``effective_prediction_ms``) can therefore differ in the
 6th digit between two evaluations of the same run, on any backend; every other
 field is identical bit for bit (tests/test_backends.py, docs/distributed.md).
@@ -39,11 +40,8 @@ docs/distributed.md.
 
 import functools
 import itertools
-import multiprocessing as mp
 import re
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 from .errors import DelaycompError, DesignError
@@ -310,6 +308,11 @@ def _serial(fn, args, names):
 
 
 def _pool(fn, args, names, jobs, initializer, window):
+    # imported here: the CLI imports this module for TaskFailed on every command
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
     # fork (where there is one) shares the parent's imported modules; the workers
     # are all forked by the first submissions, before the caller starts threads
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
