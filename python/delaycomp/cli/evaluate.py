@@ -3,6 +3,7 @@
 import math
 import sys
 
+from ._cluster import add_cluster_argument, cluster_arg
 from ._common import UsageError, float_list, int_list, names_arg, print_json
 from ._runs import read_cli_runs
 
@@ -91,6 +92,11 @@ def register(sub):
     p.add_argument("--warmup-s", dest="warmup", type=float, default=None, metavar="S", help="warm-up excluded from the metrics in s (default: 2 t_d + 1 s)")
     p.add_argument("--mu", type=float, default=2.5, help="spike threshold mu of Eq. (4.1) for the spike count (default: 2.5)")
     p.add_argument("--jobs", type=int, default=2, metavar="N", help="worker processes (default: 2)")
+    add_cluster_argument(p)
+    p.add_argument("--records-parquet", default=None, metavar="DIR",
+                   help="write each run's records to DIR/part-<i>.parquet as soon as it is done (a new directory); "
+                        "without --json, -o or --csv the records are not kept in memory and the tables are read "
+                        "back from DIR (docs/distributed.md)")
     p.add_argument("--json", action="store_true", help="print the records as one JSON list")
     p.add_argument("-o", "--output", default=None, metavar="REPORT.html", help="write a self-contained HTML report")
     p.add_argument("--csv", default=None, metavar="FILE", help="write the tidy table as CSV")
@@ -166,6 +172,7 @@ def _run(args):
 
     check_output_file(args.output, "-o")
     check_output_file(args.csv, "--csv")
+    cluster = cluster_arg(args)
     runs = read_cli_runs(args, command="evaluate")
     delays_ms = tuple(args.delays) if args.delays else DEFAULT_DELAYS_MS
     from ._delays import check_delays
@@ -177,6 +184,7 @@ def _run(args):
     options = predictor_options(args.config, args.option)
     if args.reference_model:
         options["reference_model"] = args.reference_model
+    keep = not args.records_parquet or bool(args.json or args.output or args.csv)
     if args.delay_frames is None:
         # the rounding to whole frames, shown for the first run's frame
         T = runs[0].frame_s
@@ -194,10 +202,20 @@ def _run(args):
         jobs=args.jobs,
         progress=not args.no_progress and not args.json and sys.stderr.isatty(),
         designs=args.design,
+        cluster=cluster,
+        records_parquet=args.records_parquet,
+        keep_records=keep,
     )
-    for name, why in ev.unavailable().items():
+    summary = None
+    unavailable, poor = ev.unavailable(), ev.poor_fits()
+    if not keep:
+        from ..recordstore import scan
+
+        summary, unavailable, poor = scan(args.records_parquet, predictors=ev.predictors)
+    if args.records_parquet:
+        print(f"delaycomp evaluate: wrote the records to {args.records_parquet}", file=sys.stderr)
+    for name, why in unavailable.items():
         print(f"delaycomp evaluate: warning: {name}: {why}", file=sys.stderr)
-    poor = ev.poor_fits()
     if poor:
         # said once for all the runs it concerns, not once per file
         lo, hi = 100 * min(poor.values()), 100 * max(poor.values())
@@ -217,16 +235,16 @@ def _run(args):
     if args.json:
         print_json(ev.to_records())
     else:
-        _print_tables(ev)
+        _print_tables(ev, summary)
     return 0
 
 
-def _print_tables(ev):
+def _print_tables(ev, summary=None):
     from rich.table import Table
 
     from ._common import print_table
 
-    s = ev.summary()
+    s = ev.summary() if summary is None else summary
     delays = sorted(s["delay_ms"].unique())
     # one run has no spread: its tables show the values alone, not "(std)" of 0 or nan
     one_run = bool(len(s)) and int(s["runs"].max()) <= 1
