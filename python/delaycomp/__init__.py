@@ -8,22 +8,42 @@ The runtime filters live in a Rust core (``delaycomp._core``), shared with C/C++
 hosts through ``core/include/delaycomp.h``; :mod:`delaycomp.filters` wraps them.
 """
 
-from ._core import __version__
 from .errors import DelaycompError, DesignError, DataError
-from .filters import (
-    Filter,
-    DelayLine,
-    FractionalDelay,
-    PadeDelay,
-    LeadLag,
-    Extrapolator,
-    McFarland,
-    SpikeReduction,
-    load_filter,
-    AdaptivePredictor,
-    StateSpaceCoefficients,
-    StateSpaceFull,
+
+# The runtime wrappers (and the version, which lives in the Rust extension) are loaded
+# on first use (PEP 562): the extension imports numpy, and the command line's start
+# (`delaycomp --help`) must not pay for it.
+_FROM_FILTERS = (
+    "Filter",
+    "DelayLine",
+    "FractionalDelay",
+    "PadeDelay",
+    "LeadLag",
+    "Extrapolator",
+    "McFarland",
+    "SpikeReduction",
+    "load_filter",
+    "AdaptivePredictor",
+    "StateSpaceCoefficients",
+    "StateSpaceFull",
 )
+
+
+def __getattr__(name):
+    if name == "__version__":
+        from ._core import __version__
+
+        return __version__
+    if name in _FROM_FILTERS:
+        from . import filters
+
+        return getattr(filters, name)
+    raise AttributeError(f"module 'delaycomp' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_FROM_FILTERS) | {"__version__"})
+
 
 __all__ = [
     "__version__",

@@ -21,6 +21,15 @@ COMMANDS = ["design", "delay", "coefficients", "identify", "evaluate", "tune", "
             "handling", "deadreckon", "bridge"]
 
 
+class _Version(argparse.Action):
+    # the version lives in the Rust extension, whose import loads numpy: read it
+    # only when asked, so that building the parser stays cheap
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .. import __version__
+
+        parser.exit(message=f"delaycomp {__version__}\n")
+
+
 def build_parser():
     """The top-level argument parser with every subcommand registered."""
     parser = Parser(
@@ -28,9 +37,7 @@ def build_parser():
         description="Transport-delay compensation for human-in-the-loop simulators "
         "(NASA/CR-2007-215095). Exit status: 0 success, 1 failure, 2 usage or input error.",
     )
-    from .. import __version__
-
-    parser.add_argument("--version", action="version", version=f"delaycomp {__version__}")
+    parser.add_argument("--version", action=_Version, nargs=0, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMANDS:

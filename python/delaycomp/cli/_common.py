@@ -4,7 +4,6 @@ import json
 import math
 import sys
 
-import numpy as np
 
 from ..errors import DelaycompError
 
@@ -154,7 +153,16 @@ def quiet_on_closed_pipe(run):
         return 0
 
 
+def _numpy():
+    # JSON output meets numpy values only where numpy is loaded: the CLI's start
+    # (`--help`, `design mcfarland`) does not import it for the writer's sake
+    return sys.modules.get("numpy")
+
+
 def _default(o):
+    np = _numpy()
+    if np is None:
+        raise TypeError(f"not JSON serializable: {type(o).__name__}")
     if isinstance(o, np.ndarray):
         return o.tolist()
     if isinstance(o, (np.floating,)):
@@ -172,6 +180,11 @@ def _strict(o):
         return {(_strict(k) if not isinstance(k, str) else k): _strict(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
         return [_strict(v) for v in o]
+    np = _numpy()
+    if np is None:
+        if isinstance(o, float):
+            return o if math.isfinite(o) else None
+        return o
     if isinstance(o, np.ndarray):
         return _strict(o.tolist())
     if isinstance(o, (bool, np.bool_)):

@@ -3,7 +3,6 @@
 import os
 import sys
 
-import numpy as np
 
 from ._common import UsageError, names_arg, print_json
 
@@ -58,6 +57,8 @@ def coefficient_records(run, delay_frames, algorithms=DEFAULT_ALGORITHMS, taps=3
     the value after the last frame. McFarland is sinusoidally tuned at
     ``t_d = delay_frames * frame_s`` with w0 = 6 pi rad/s (3 taps only).
     """
+    import numpy as np
+
     from ..adaptive import td_least_squares
     from ..filters import AdaptivePredictor
     from ..mcfarland import sinusoidal_tuning
@@ -113,6 +114,8 @@ def _stderr_console():
 
 def _theta_table(title, rows):
     """A rich table of (algorithm, theta) rows: one column per tap b_i, then the sum."""
+    import numpy as np
+
     from rich.table import Table
 
     table = Table(title=title)
@@ -126,6 +129,8 @@ def _theta_table(title, rows):
 
 
 def _print_table(records, args):
+    import numpy as np
+
     from ._common import print_table
 
     files = list(dict.fromkeys(r["file"] for r in records))

@@ -1,6 +1,6 @@
 """`delaycomp design mcfarland`: McFarland's sinusoidal tuning, Eqs. (3.14)-(3.16)."""
 
-import numpy as np
+import math
 
 from ._common import positive_float, print_json
 
@@ -25,7 +25,7 @@ def register(dsub):
     p.add_argument(
         "--w0-rad-s", dest="w0", metavar="RAD_S",
         type=positive_float,
-        default=6 * np.pi,
+        default=6 * math.pi,
         help="pass-band edge in rad/s, w0*T < pi; '6*pi' is accepted (default 6*pi = 18.84956, the "
         "value that reproduces the report's coefficients)",
     )

@@ -59,7 +59,7 @@ def register(sub):
     from ._common import deprecated_alias
 
     from ..sim.experiment import COMPENSATORS
-    from ..sim.tasks import TASKS
+    from ..sim.task_names import TASKS
 
     p = sub.add_parser(
         "experiment",

@@ -85,7 +85,7 @@ def register(sub):
     """Add the `simulate` subcommand."""
     from ._common import deprecated_alias
 
-    from ..sim.tasks import TASKS
+    from ..sim.task_names import TASKS
 
     p = sub.add_parser(
         "simulate",

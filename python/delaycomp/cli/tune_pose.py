@@ -4,7 +4,6 @@ deploy at a horizon, tuned on the first part of each trace and scored on the res
 import sys
 import warnings
 
-import numpy as np
 
 from ._common import print_json
 
@@ -17,6 +16,8 @@ TUNE_FRACTION = 0.4
 def _median_params(per_run):
     """One parameter set from per-run optima: the median (geometric for the
     Kalman process noises, which are searched on a log grid)."""
+    import numpy as np
+
     out = {}
     for key in per_run[0]:
         vals = np.array([p[key] for p in per_run], dtype=float)
@@ -26,6 +27,8 @@ def _median_params(per_run):
 
 def run_pose_tune(args):
     """Handle ``delaycomp tune FILES --format pose --delays-ms D[,D...]``."""
+    import numpy as np
+
     from ..pose.evaluate import evaluate_pose_run
     from ..pose.predictors import DEFAULT_NAMES, design
     from ..pose.runs import read_pose

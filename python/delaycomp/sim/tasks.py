@@ -209,7 +209,7 @@ def _bank_to_bank(amplitude_rad, hold_s, start_s, rate_rad_s):
 
 
 #: Task names accepted by :func:`make_task` (and ``--task``).
-TASKS = ("roll-tracking", "pitch-tracking", "bank-to-bank", "offset-approach", "disturbance")
+from .task_names import TASKS  # noqa: E402 (one list, also read by the CLI at start-up)
 
 
 def make_task(name, duration_s=None, seed=0, turbulence_fps=None, rms_deg=None, events=()):
