@@ -47,9 +47,7 @@ def interleaved_rounds(fns, rounds, number=1):
 
 def min_median(values):
     """(min, median) of a sequence of timings or ratios."""
-    s = sorted(values)
-    m = len(s)
-    return s[0], (s[m // 2] if m % 2 else 0.5 * (s[m // 2 - 1] + s[m // 2]))
+    return min(values), statistics.median(values)
 
 
 def load_average_text():

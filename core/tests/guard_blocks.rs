@@ -5,32 +5,12 @@
 //! frame bit for bit, for every kind of the shared test vectors, and counts
 //! the same replaced samples.
 
-use std::fs;
-use std::path::PathBuf;
 
 use delaycomp::Filter;
 
-fn vectors() -> Vec<(String, String, Vec<Vec<f64>>)> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../testdata/vectors");
-    let index = fs::read_to_string(dir.join("INDEX")).unwrap();
-    index
-        .lines()
-        .filter(|l| !l.is_empty())
-        .map(|name| {
-            let design = fs::read_to_string(dir.join(format!("{name}.json"))).unwrap();
-            let csv = fs::read_to_string(dir.join(format!("{name}.csv"))).unwrap();
-            let mut rows = csv.lines().filter(|l| !l.starts_with('#'));
-            let ni = rows.next().unwrap().split(',').count() - 1;
-            let mut inputs = vec![Vec::new(); ni];
-            for line in rows {
-                for (i, v) in line.split(',').take(ni).enumerate() {
-                    inputs[i].push(v.parse::<f64>().unwrap());
-                }
-            }
-            (name.to_string(), design, inputs)
-        })
-        .collect()
-}
+mod common;
+use common::vectors;
+
 
 #[test]
 fn guarded_blocks_of_a_long_record_equal_steps_bit_for_bit() {

@@ -5,12 +5,13 @@
 #![allow(unsafe_code)]
 
 use std::ffi::{CStr, CString};
-use std::fs;
-use std::path::PathBuf;
 use std::ptr::{null, null_mut};
 
 use delaycomp::ffi::*;
 use delaycomp::Filter;
+
+mod common;
+use common::vectors;
 
 fn new(json: &str, channels: usize) -> *mut DcFilter {
     let j = CString::new(json).unwrap();
@@ -140,27 +141,6 @@ fn errors_name_the_offending_parameter() {
     assert!(e(r#"{"kind":"leadlag","b":[1e10],"a":[1e-300]}"#).contains("'b'"));
 }
 
-fn vectors() -> Vec<(String, String, Vec<Vec<f64>>)> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../testdata/vectors");
-    let index = fs::read_to_string(dir.join("INDEX")).unwrap();
-    index
-        .lines()
-        .filter(|l| !l.is_empty())
-        .map(|name| {
-            let design = fs::read_to_string(dir.join(format!("{name}.json"))).unwrap();
-            let csv = fs::read_to_string(dir.join(format!("{name}.csv"))).unwrap();
-            let mut rows = csv.lines().filter(|l| !l.starts_with('#'));
-            let ni = rows.next().unwrap().split(',').count() - 1;
-            let mut inputs = vec![Vec::new(); ni];
-            for line in rows {
-                for (i, v) in line.split(',').take(ni).enumerate() {
-                    inputs[i].push(v.parse::<f64>().unwrap());
-                }
-            }
-            (name.to_string(), design, inputs)
-        })
-        .collect()
-}
 
 /// Step the filter through `inputs[.][a..b]` frame by frame.
 fn stepped(f: &mut Filter, inputs: &[Vec<f64>], a: usize, b: usize) -> Vec<f64> {

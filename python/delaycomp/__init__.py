@@ -42,24 +42,7 @@ def __getattr__(name):
 
 
 def __dir__():
-    return sorted(set(globals()) | set(_FROM_FILTERS) | {"__version__"})
+    return sorted(set(globals()) | set(__all__))
 
 
-__all__ = [
-    "__version__",
-    "DelaycompError",
-    "DesignError",
-    "DataError",
-    "Filter",
-    "DelayLine",
-    "FractionalDelay",
-    "PadeDelay",
-    "LeadLag",
-    "Extrapolator",
-    "McFarland",
-    "SpikeReduction",
-    "load_filter",
-    "AdaptivePredictor",
-    "StateSpaceCoefficients",
-    "StateSpaceFull",
-]
+__all__ = ["__version__", "DelaycompError", "DesignError", "DataError", *_FROM_FILTERS]

@@ -16,7 +16,7 @@ from .runs import DEFAULT_UNIFORM_TOLERANCE, Run, _frame_value
 from .tables import causal_derivative
 
 __all__ = ["AXES", "euler_from_quaternion", "body_to_euler_rates", "euler_yaw_rate", "read_ulog", "read_dataflash",
-           "scan_dataflash"]
+           "scan_dataflash", "read_dataflash_fields"]
 
 #: Axes of the flight-log readers (and of JSBSim's); yaw is unwrapped.
 AXES = ("roll", "pitch", "yaw")
@@ -337,6 +337,65 @@ def scan_dataflash(data):
     return {"messages": msgs, "stretches": stretches, "corrupt_bytes": bad, "first_offset": first}
 
 
+def read_dataflash_fields(path_s, size, fields, limits):
+    """The fields ``fields`` of an ArduPilot dataflash log, one array per message type.
+
+    The log is scanned first (:func:`scan_dataflash`): more corrupt bytes than
+    ``limits.max_corrupt_fraction`` of the file raise a DataError naming the first
+    offset; fewer give one warning with the count. pymavlink's own messages are
+    silenced (:func:`delaycomp.readlimits.quiet_library`). Only the fields asked for
+    are kept, as flat floats (a dict per message would cost a kilobyte each).
+
+    Parameters
+    ----------
+    path_s : str
+        The log, already checked to be a regular file (:func:`check_regular_file`).
+    size : int
+        Its size in bytes.
+    fields : dict
+        Message type -> field names, e.g. ``{"ATT": ("Roll", "Pitch")}``.
+    limits : ReadLimits
+
+    Returns
+    -------
+    dict
+        Message type -> array ``(n, 1 + len(fields[type]))`` of (time s, fields...) in
+        the log's order; a field a message lacks, or that is not a number, is NaN.
+    """
+    from .optional import require
+    mavutil = require("pymavlink.mavutil", "reading ArduPilot dataflash logs")
+
+    scan = scan_dataflash(read_regular_file(path_s, limits))
+    frac = scan["corrupt_bytes"] / size
+    if scan["stretches"]:
+        what = (f"{scan['stretches']:,} corrupt stretch(es), {scan['corrupt_bytes']:,} of {size:,} bytes "
+                f"({frac:.2%} of the file), the first at byte offset {scan['first_offset']:,}")
+        if frac > limits.max_corrupt_fraction:
+            raise DataError(f"{path_s}: byte offset {scan['first_offset']:,}: corrupted dataflash log: {what}; "
+                            f"{scan['messages']:,} messages readable ({limits.hint('max_corrupt_fraction')})")
+        warnings.warn(f"{path_s}: {what} skipped ({scan['messages']:,} messages read)", stacklevel=4)
+    # flat float arrays, one row of (time, fields...) per message: 8 bytes a value
+    rows = {k: array.array("d") for k in fields}
+    try:
+        with warnings.catch_warnings(), quiet_library():
+            warnings.simplefilter("ignore")
+            mlog = mavutil.mavlink_connection(path_s, dialect="ardupilotmega")
+            while True:
+                m = mlog.recv_match(type=list(rows))
+                if m is None:
+                    break
+                kind = m.get_type()
+                ts = getattr(m, "TimeUS", None)
+                ts = ts * 1e-6 if ts is not None else getattr(m, "TimeMS", math.nan) * 1e-3
+                # only the fields used: a dict per message would cost a kilobyte each
+                rows[kind].append(ts)
+                rows[kind].extend(_df_value(getattr(m, k, math.nan)) for k in fields[kind])
+            mlog.close()
+    except Exception as e:
+        raise DataError(f"{path_s}: corrupted dataflash log ({type(e).__name__}: {e})") from None
+    return {k: np.frombuffer(v, dtype=float).reshape(-1, 1 + len(fields[k])) for k, v in rows.items()}
+
+
 def _df_value(v):
     """A dataflash field as a float (NaN if it is not a number)."""
     try:
@@ -363,45 +422,15 @@ def _read_dataflash(path, axis="roll", frame_s=None, tol=DEFAULT_UNIFORM_TOLERAN
     per bad byte) are silenced (:func:`delaycomp.readlimits.quiet_library`). The grid
     is bounded by ``limits`` as for ULog.
     """
-    from .optional import require
-    mavutil = require("pymavlink.mavutil", "reading ArduPilot dataflash logs")
-
     limits = as_limits(limits)
     path_s, size = _check_log(path, axis, limits)
-    scan = scan_dataflash(read_regular_file(path_s, limits))
-    frac = scan["corrupt_bytes"] / size
-    if scan["stretches"]:
-        what = (f"{scan['stretches']:,} corrupt stretch(es), {scan['corrupt_bytes']:,} of {size:,} bytes "
-                f"({frac:.2%} of the file), the first at byte offset {scan['first_offset']:,}")
-        if frac > limits.max_corrupt_fraction:
-            raise DataError(f"{path_s}: byte offset {scan['first_offset']:,}: corrupted dataflash log: {what}; "
-                            f"{scan['messages']:,} messages readable ({limits.hint('max_corrupt_fraction')})")
-        warnings.warn(f"{path_s}: {what} skipped ({scan['messages']:,} messages read)", stacklevel=3)
-    # flat float arrays, one row of (time, fields...) per message: 8 bytes a value
-    rows = {k: array.array("d") for k in _DF_FIELDS}
-    try:
-        with warnings.catch_warnings(), quiet_library():
-            warnings.simplefilter("ignore")
-            mlog = mavutil.mavlink_connection(path_s, dialect="ardupilotmega")
-            while True:
-                m = mlog.recv_match(type=list(rows))
-                if m is None:
-                    break
-                kind = m.get_type()
-                ts = getattr(m, "TimeUS", None)
-                ts = ts * 1e-6 if ts is not None else getattr(m, "TimeMS", math.nan) * 1e-3
-                # only the fields used: a dict per message would cost a kilobyte each
-                rows[kind].append(ts)
-                rows[kind].extend(_df_value(getattr(m, k, math.nan)) for k in _DF_FIELDS[kind])
-            mlog.close()
-    except Exception as e:
-        raise DataError(f"{path_s}: corrupted dataflash log ({type(e).__name__}: {e})") from None
-    counts = {k: len(v) // (1 + len(_DF_FIELDS[k])) for k, v in rows.items()}
+    rows = read_dataflash_fields(path_s, size, _DF_FIELDS, limits)
+    counts = {k: len(a) for k, a in rows.items()}
     if counts["ATT"] < 2:
         raise DataError(f"{path_s}: no ATT messages (not an ArduPilot dataflash log, or corrupted)")
 
     def series(kind, *keys):
-        a = np.frombuffer(rows[kind], dtype=float).reshape(-1, 1 + len(_DF_FIELDS[kind]))
+        a = rows[kind]
         ts = a[:, 0]
         vals = [a[:, 1 + _DF_FIELDS[kind].index(k)] for k in keys]
         order = np.argsort(ts, kind="stable")

@@ -6,6 +6,8 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
+use std::fs;
+use std::path::PathBuf;
 
 /// Counts `alloc` and `realloc` calls of the current thread.
 pub struct Counting;
@@ -31,4 +33,28 @@ unsafe impl GlobalAlloc for Counting {
 /// Allocations on this thread so far.
 pub fn allocs() -> u64 {
     ALLOCS.with(|c| c.get())
+}
+
+/// The shared test vectors (`testdata/vectors`): (name, design JSON, inputs per channel),
+/// in the order of their `INDEX`.
+pub fn vectors() -> Vec<(String, String, Vec<Vec<f64>>)> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../testdata/vectors");
+    let index = fs::read_to_string(dir.join("INDEX")).unwrap();
+    index
+        .lines()
+        .filter(|l| !l.is_empty())
+        .map(|name| {
+            let design = fs::read_to_string(dir.join(format!("{name}.json"))).unwrap();
+            let csv = fs::read_to_string(dir.join(format!("{name}.csv"))).unwrap();
+            let mut rows = csv.lines().filter(|l| !l.starts_with('#'));
+            let ni = rows.next().unwrap().split(',').count() - 1;
+            let mut inputs = vec![Vec::new(); ni];
+            for line in rows {
+                for (i, v) in line.split(',').take(ni).enumerate() {
+                    inputs[i].push(v.parse::<f64>().unwrap());
+                }
+            }
+            (name.to_string(), design, inputs)
+        })
+        .collect()
 }

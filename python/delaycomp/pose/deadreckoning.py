@@ -35,7 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DataError, DesignError
-from ..flightlogs import _common_grid, _strict
+from ..flightlogs import _common_grid, _strict, read_dataflash_fields
+from ..readlimits import as_limits, check_regular_file
 from . import so3
 from .predictors import DIS_MODELS
 
@@ -126,39 +127,24 @@ def _causal_slope(x, m, T):
 
 
 def _dataflash(path_s, frame_s):
-    from ..optional import require
-    mavutil = require("pymavlink.mavutil", "reading ArduPilot dataflash logs")
-
-    rows = {"EKF1": [], "IMU": []}
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            mlog = mavutil.mavlink_connection(path_s, dialect="ardupilotmega")
-            while True:
-                m = mlog.recv_match(type=list(rows))
-                if m is None:
-                    break
-                d = m.to_dict()
-                ts = d["TimeUS"] * 1e-6 if "TimeUS" in d else d.get("TimeMS", math.nan) * 1e-3
-                rows[m.get_type()].append((ts, d))
-            mlog.close()
-    except Exception as e:
-        raise DataError(f"{path_s}: corrupted dataflash log ({type(e).__name__}: {e})") from None
+    keys = {"EKF1": ("Roll", "Pitch", "Yaw", "VN", "VE", "VD", "PN", "PE", "PD"), "IMU": ("GyrX", "GyrY", "GyrZ")}
+    limits = as_limits(None)
+    path_s, size = check_regular_file(path_s, limits)
+    rows = read_dataflash_fields(path_s, size, keys, limits)
     if len(rows["EKF1"]) < 10:
         raise DataError(f"{path_s}: fewer than 10 EKF1 messages (needs attitude, velocity and position)")
 
-    def series(kind, keys):
-        ts = np.array([r[0] for r in rows[kind]])
-        v = np.array([[r[1][k] for k in keys] for r in rows[kind]], dtype=float)
-        o = np.argsort(ts, kind="stable")
-        return _strict(ts[o], v[o])
+    def series(kind):
+        a = rows[kind]
+        o = np.argsort(a[:, 0], kind="stable")
+        return _strict(a[o, 0], a[o, 1:])
 
-    te, e = series("EKF1", ("Roll", "Pitch", "Yaw", "VN", "VE", "VD", "PN", "PE", "PD"))
+    te, e = series("EKF1")
     frame = float(frame_s or np.median(np.diff(te)))
     streams = [te]
     gyro = None
     if len(rows["IMU"]) >= 10:
-        gyro = series("IMU", ("GyrX", "GyrY", "GyrZ"))
+        gyro = series("IMU")
         streams.append(gyro[0])
     grid = _common_grid(path_s, streams, frame, "flight-log")
     q_raw = so3.continuous(quaternion_from_euler(*np.radians(e[:, :3]).T))
