@@ -35,3 +35,6 @@ mod python_bridge;
 
 pub use error::{Error, Result};
 pub use filter::Filter;
+
+/// The piloted closed loop per frame (observation, visual path, pilots, logs).
+pub mod piloted_loop;

@@ -268,5 +268,170 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("FORMAT_VERSION", crate::spec::FORMAT_VERSION)?;
     crate::python_bridge::register(m)?;
+    register_piloted_loop(m)?;
     Ok(())
+}
+
+/// A pilot's arguments: `(b, a, error_scale, delay_frames, frac,
+/// remnant_ratio, alpha, noise)` (see `piloted_loop::PilotStage::new`).
+type PilotArgs = (Vec<f64>, Vec<f64>, f64, usize, f64, f64, f64, Vec<f64>);
+
+fn pilot_stage(p: &PilotArgs) -> PyResult<crate::piloted_loop::PilotStage> {
+    let (b, a, es, nd, frac, rr, alpha, noise) = p;
+    crate::piloted_loop::PilotStage::new(b, a, *es, *nd, *frac, *rr, *alpha, noise).map_err(to_py)
+}
+
+/// The per-frame path of a piloted tracking run on JSBSim (observation,
+/// compensator, visual delay, pilot, regulator, surface commands, logs: see
+/// `piloted_loop` in Rust), driven from Rust: `run` reads JSBSim's property
+/// nodes, writes the two controls and calls `fdm.run()` through the given
+/// callables, frame after frame, without returning to the interpreter.
+#[pyclass(name = "PilotedLoop", module = "delaycomp._core")]
+struct PyPilotedLoop {
+    inner: crate::piloted_loop::PilotedLoop,
+    filter: Option<Py<PyFilter>>,
+}
+
+#[pymethods]
+impl PyPilotedLoop {
+    #[new]
+    #[pyo3(signature = (commands, pilot, regulator, roll, rate, accel, half_dt_s, delay_frames, async_fracs, compensator, inputs, y0_other, trim_aileron, trim_elevator))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        commands: Vec<f64>,
+        pilot: PilotArgs,
+        regulator: Option<PilotArgs>,
+        roll: bool,
+        rate: bool,
+        accel: bool,
+        half_dt_s: f64,
+        delay_frames: usize,
+        async_fracs: Vec<f64>,
+        compensator: Option<Py<PyFilter>>,
+        inputs: Option<Vec<usize>>,
+        y0_other: f64,
+        trim_aileron: f64,
+        trim_elevator: f64,
+    ) -> PyResult<Self> {
+        use crate::piloted_loop::{Observer, PilotedLoop, VisualDelay};
+        if let Some(f) = &compensator {
+            let f = f.bind(py).borrow();
+            let (nc, no, ni) = (f.inner.channels(), f.inner.n_outputs(), f.inner.inputs().len());
+            if nc != 1 || no != 1 {
+                return Err(PyValueError::new_err(format!(
+                    "compensator: needs one channel and one output, the filter has {nc} and {no}"
+                )));
+            }
+            if inputs.as_ref().map(|v| v.len()) != Some(ni) {
+                return Err(PyValueError::new_err(format!("inputs: the compensator takes {ni} input(s), got {inputs:?}")));
+            }
+        } else if inputs.is_some() {
+            return Err(PyValueError::new_err("inputs: given without a compensator"));
+        }
+        let observer = Observer::new(roll, rate, accel, half_dt_s).map_err(to_py)?;
+        let visual = VisualDelay::new(delay_frames, &async_fracs).map_err(to_py)?;
+        let reg = match &regulator {
+            Some(r) => Some(pilot_stage(r)?),
+            None => None,
+        };
+        let inner = PilotedLoop::new(
+            observer,
+            inputs.as_deref(),
+            visual,
+            pilot_stage(&pilot)?,
+            reg,
+            &commands,
+            y0_other,
+            trim_aileron,
+            trim_elevator,
+        )
+        .map_err(to_py)?;
+        Ok(PyPilotedLoop { inner, filter: compensator })
+    }
+
+    /// One frame from the 8 property values read at its start; returns the
+    /// surface commands `(aileron, elevator)`.
+    fn step(&mut self, py: Python<'_>, raw: [f64; 8]) -> PyResult<(f64, f64)> {
+        let mut f = match &self.filter {
+            Some(f) => Some(f.bind(py).try_borrow_mut()?),
+            None => None,
+        };
+        self.inner.step(&raw, f.as_deref_mut().map(|f| &mut f.inner)).map_err(to_py)
+    }
+
+    /// The remaining frames: per frame, the 8 `reads` (callables returning the
+    /// property values in the order of `step`), `set_aileron(a)`,
+    /// `set_elevator(e)` and `substeps` calls of `advance()` (JSBSim's
+    /// `fdm.run`). An exception of a callable stops the run and is raised;
+    /// Ctrl-C is checked every 256 frames.
+    fn run(
+        &mut self,
+        py: Python<'_>,
+        reads: Vec<PyObject>,
+        set_aileron: PyObject,
+        set_elevator: PyObject,
+        advance: PyObject,
+        substeps: usize,
+    ) -> PyResult<()> {
+        if reads.len() != crate::piloted_loop::RAW_PER_FRAME {
+            return Err(PyValueError::new_err(format!("reads: needs 8 callables, got {}", reads.len())));
+        }
+        let reads: Vec<Bound<'_, PyAny>> = reads.into_iter().map(|r| r.into_bound(py)).collect();
+        let (set_a, set_e, adv) = (set_aileron.bind(py), set_elevator.bind(py), advance.bind(py));
+        let mut f = match &self.filter {
+            Some(f) => Some(f.bind(py).try_borrow_mut()?),
+            None => None,
+        };
+        let mut raw = [0.0; crate::piloted_loop::RAW_PER_FRAME];
+        while self.inner.frames_done() < self.inner.frames() {
+            for (v, g) in raw.iter_mut().zip(&reads) {
+                *v = g.call0()?.extract::<f64>()?;
+            }
+            let (a, e) = self.inner.step(&raw, f.as_deref_mut().map(|f| &mut f.inner)).map_err(to_py)?;
+            set_a.call1((a,))?;
+            set_e.call1((e,))?;
+            for _ in 0..substeps {
+                adv.call0()?;
+            }
+            if self.inner.frames_done() % 256 == 0 {
+                py.check_signals()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Copies of the logs: `(raw, y_visual, u, u_applied, u_other)`, raw with
+    /// 8 values per frame (frames not done yet are 0).
+    #[allow(clippy::type_complexity)]
+    fn logs<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (
+        Bound<'py, numpy::PyArray1<f64>>,
+        Bound<'py, numpy::PyArray1<f64>>,
+        Bound<'py, numpy::PyArray1<f64>>,
+        Bound<'py, numpy::PyArray1<f64>>,
+        Bound<'py, numpy::PyArray1<f64>>,
+    ) {
+        let l = self.inner.logs();
+        let a = |v: &[f64]| numpy::PyArray1::from_slice(py, v);
+        (a(&l.raw), a(&l.y_visual), a(&l.u), a(&l.u_applied), a(&l.u_other))
+    }
+
+    /// Frames in the run.
+    #[getter]
+    fn frames(&self) -> usize {
+        self.inner.frames()
+    }
+
+    /// Frames done.
+    #[getter]
+    fn frames_done(&self) -> usize {
+        self.inner.frames_done()
+    }
+}
+
+pub(crate) fn register_piloted_loop(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyPilotedLoop>()
 }

@@ -279,12 +279,14 @@ def _state_space_predictor_tf(num, den, td, frame_s):
     return reference_model_predictor(control.tf(list(num), list(den)), td, frame_s=frame_s)
 
 
-def simulate(prepared, task, seed=0, delay_frames=0, compensator="none", async_delays_s=(), meta=None):
+def simulate(prepared, task, seed=0, delay_frames=0, compensator="none", async_delays_s=(), meta=None,
+             native=None):
     """One piloted run of ``task`` (a :class:`Task` or a name).
 
     The seed drives the remnant (numpy ``default_rng(seed)``), JSBSim's turbulence
     (``simulation/randomseed``) and the task's random parameters, so one seed gives the
-    same recording to the bit.
+    same recording to the bit. ``native`` is :func:`delaycomp.sim.loop.fly`'s (None: the
+    core's per-frame path where it applies).
     """
     if isinstance(task, str):
         task = make_task(task, seed=seed)
@@ -310,7 +312,7 @@ def simulate(prepared, task, seed=0, delay_frames=0, compensator="none", async_d
          "reference_model_num": prepared.plant[axis][0], "reference_model_den": prepared.plant[axis][1]}
     if meta:
         m.update(meta)
-    return fly(ac, task, pilot, reg, vis, meta=m)
+    return fly(ac, task, pilot, reg, vis, meta=m, native=native)
 
 
 @dataclass(frozen=True)

@@ -295,7 +295,7 @@ class SimResult:
         return pd.DataFrame(d)
 
 
-def fly(aircraft, task, pilot, regulator=None, visual=None, meta=None):
+def fly(aircraft, task, pilot, regulator=None, visual=None, meta=None, native=None):
     """Fly ``task`` with ``pilot`` on ``aircraft`` through the visual path.
 
     Parameters
@@ -314,6 +314,11 @@ def fly(aircraft, task, pilot, regulator=None, visual=None, meta=None):
         The task axis's visual path (None: no delay, no compensator).
     meta : dict, optional
         Added to the result's metadata.
+    native : bool or None
+        Fly the frames in the core (:mod:`delaycomp.sim.native_loop`: the same numbers
+        to the bit, at a fraction of the per-frame cost): None (default) where it
+        applies, else the Python loop; False always the Python loop; True or a
+        :class:`~delaycomp.errors.DesignError` saying why not.
 
     Returns
     -------
@@ -377,9 +382,19 @@ def fly(aircraft, task, pilot, regulator=None, visual=None, meta=None):
     cmd_log = cmd if off is None else [0.0] * n
     lat_log = [0.0] * n if off is not None else None
     u_prev = 0.0
+    use_native = False
+    if native is None or native:
+        from . import native_loop
+
+        why_not = native_loop.unsupported(aircraft, task, pilot, regulator, visual)
+        if why_not and native:
+            raise DesignError(f"native=True, but the native loop cannot fly this run: {why_not}")
+        use_native = why_not is None
+    if use_native:
+        yv_log, u_log, ua_log, ur_log = native_loop.run(aircraft, axis, cmd, pilot, regulator, visual, y0_other)
     # The common case (tracking with a regulator) has its own loops, without the
     # per-frame branches of the general one.
-    if off is None and rstep is not None and needs_ddy:
+    elif off is None and rstep is not None and needs_ddy:
         for k in range(n):
             y, dy, yo, ddy = observe()
             yv = vstep(y, dy, ddy, u_prev)
