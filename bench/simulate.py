@@ -13,20 +13,28 @@ same aircraft object construction, trim, seed, substeps and number of frames eve
   the end of the result: per frame observe (8 property reads, Eq. (F.1)), visual path
   (compensator + delay line), crossover pilot with remnant, pitch regulator, 2 property
   writes, the same 2 ``fdm.run()``, logging; after the run y'' from Appendix F
-  (vectorized) and the result's assembly.
+  (vectorized) and the result's assembly. This is the default path, the core's
+  (``native=None``: ``delaycomp._core.PilotedLoop`` calls the property nodes and
+  ``fdm.run()`` from Rust, :mod:`delaycomp.sim.native_loop`);
+* ``python loop, <compensator>``: the same with ``native=False``, the Python loop of
+  :func:`delaycomp.sim.loop.fly` (the old path; the same numbers to the bit), for the
+  old-against-new ratio in the same run.
 
 Times are the process's CPU time (``time.process_time``, all threads: the machine is
 shared, and wall time counts other processes' slices; a helper thread's CPU, such as an
 OpenBLAS worker spinning after a scipy call, is counted against the configuration whose
 run it overlaps, and the CPU of threads other than the main one is printed). The
 configurations are run interleaved, ``--repeat`` rounds after one warm-up round that is
-not counted; the table gives the median (and the fastest) round, and the overhead as the
-median over rounds of the ratio to the same round's bare run. Goal (issue 13): the loop
-adds no more than 25 % over bare JSBSim stepping, for every compensator.
+not counted, in an order rotated from round to round; the table gives the median (and the
+fastest) round, and the overhead as the median (and the min) over rounds of the ratio to
+the same round's bare run. Goal (issue 13): the loop adds no more than 25 % over bare
+JSBSim stepping, for every compensator (judged on the default path).
 
 The parts of a frame are then timed alone, and their sum (the slowest observe and visual
 path, both pilots, the writes, ``fly()``'s own lines and ``history()`` per frame) is set
-beside the measured overhead per frame. ``fly()``'s own lines are timed by flying the
+beside the measured overhead per frame of the Python loop; for the core's path, its
+frame without ``fdm.run()`` (the 8 reads, the core's step, the 2 writes, called from
+Rust, with a no-op in place of ``fdm.run``) beside its measured overhead. ``fly()``'s own lines are timed by flying the
 same task with stand-ins for the aircraft, pilots and visual path that return constants
 (so the figure includes those trivial calls: an upper bound); ``history()`` on a real
 run's log, divided by its frames. No verdict from ``--quick`` (10-s runs).
@@ -103,13 +111,14 @@ class _StartTimer:
         self.cls.start = self.start
 
 
-def loop(prep, task, comp, frames):
+def loop(prep, task, comp, frames, native=None):
     """CPU seconds of one :func:`simulate` from the end of the trim to the result, and
-    the CPU seconds spent in that interval by threads other than the main one."""
+    the CPU seconds spent in that interval by threads other than the main one
+    (``native``: :func:`delaycomp.sim.loop.fly`'s)."""
     from delaycomp.sim.experiment import simulate
 
     with _StartTimer() as tm:
-        r = simulate(prep, task, seed=SEED, delay_frames=DELAY_FRAMES, compensator=comp)
+        r = simulate(prep, task, seed=SEED, delay_frames=DELAY_FRAMES, compensator=comp, native=native)
         t1, t1_thread = time.process_time(), time.thread_time()
     assert r.t.size == frames
     el = t1 - tm.t0
@@ -148,7 +157,35 @@ def components(prep, n=20000):
     frames = max(n // 10, 600)
     out["fly() own lines (stand-ins)"] = fly_own(prep, frames)
     out["history(), per frame"] = history_cost(prep, frames)
+    for c in COMPENSATORS:
+        out[f"core frame, no run, {c}"] = native_frame(prep, c, n)
     return out
+
+
+def native_frame(prep, comp, n):
+    """CPU us per frame of the core's path without JSBSim stepping: ``PilotedLoop.run``
+    with the aircraft's 8 property reads and 2 writes and a no-op builtin for
+    ``fdm.run`` (the visual path, pilots and logs of ``simulate``)."""
+    import numpy as np
+
+    from delaycomp import _core
+    from delaycomp.sim import native_loop
+    from delaycomp.sim.experiment import make_compensator
+    from delaycomp.sim.loop import VisualPath
+
+    ac = _aircraft(prep)
+    vis = VisualPath(DELAY_FRAMES, make_compensator(comp, 1 / 60, DELAY_FRAMES,
+                                                    reference_model=prep.reference_model("roll")), frame_s=1 / 60)
+    core = vis.compensator._core if vis.compensator is not None else None
+    inputs = [("y", "dy", "ddy", "u").index(x) for x in core.inputs] if core is not None else None
+    pilot = prep.pilot("roll", rng=1)
+    reg = prep.pilot("pitch-regulator", remnant=False)
+    lp = _core.PilotedLoop(np.zeros(n).tolist(), native_loop._pilot_args(pilot, n), native_loop._pilot_args(reg, n),
+                           True, vis.needs_dy, vis.needs_ddy, ac._half_dt, DELAY_FRAMES, [], core, inputs, 0.0,
+                           ac.trim["aileron"], ac.trim["elevator"])
+    t0 = time.process_time()
+    lp.run(list(ac._get), ac._set_ail, ac._set_elev, tuple, ac.substeps)
+    return (time.process_time() - t0) / n * 1e6
 
 
 class _StandIn:
@@ -251,13 +288,19 @@ def main(argv=None):
     ail = np.clip(ac.trim["aileron"] + r.u_applied, -1.0, 1.0)
     elev = np.clip(ac.trim["elevator"] - r.other["u"], -1.0, 1.0)
     controls = list(zip(ail.tolist(), elev.tolist()))
-    names = ["jsbsim bare", "jsbsim replay"] + [f"loop, {c}" for c in COMPENSATORS]
+    configs = {"jsbsim bare": lambda: (bare(prep, frames), 0.0),
+               "jsbsim replay": lambda: (replay(prep, controls), 0.0)}
+    for c in COMPENSATORS:
+        configs[f"loop, {c}"] = lambda c=c: loop(prep, task, c, frames)[:2]
+    for c in COMPENSATORS:
+        configs[f"python loop, {c}"] = lambda c=c: loop(prep, task, c, frames, native=False)[:2]
+    names = list(configs)
     times = {k: [] for k in names}
     helper = {k: 0.0 for k in names}
     for i in range(reps + 1):
-        res = {"jsbsim bare": (bare(prep, frames), 0.0), "jsbsim replay": (replay(prep, controls), 0.0)}
-        for c in COMPENSATORS:
-            res[f"loop, {c}"] = loop(prep, task, c, frames)[:2]
+        # The order rotates from round to round, so no configuration always follows another.
+        shift = i % len(names)
+        res = {k: configs[k]() for k in names[shift:] + names[:shift]}
         if i == 0:
             continue  # warm-up round (first builds, caches), not counted
         for k, (el, other) in res.items():
@@ -266,18 +309,25 @@ def main(argv=None):
     base = statistics.median(times["jsbsim bare"])
     # Overhead: the median over rounds of each round's ratio to that round's bare run (the
     # runs of a round are close in time, so a change of load cancels in the ratio).
-    over = {k: statistics.median(x / b for x, b in zip(v, times["jsbsim bare"])) - 1 for k, v in times.items()}
+    ratios = {k: [x / b for x, b in zip(v, times["jsbsim bare"])] for k, v in times.items()}
+    over = {k: statistics.median(v) - 1 for k, v in ratios.items()}
+    over_min = {k: min(v) - 1 for k, v in ratios.items()}
     print(f"737 roll tracking, {frames} frames of 1/60 s (JSBSim 120 Hz, 2 steps/frame), visual delay "
           f"{DELAY_FRAMES} frames; process CPU time, median (and fastest) of {reps} interleaved rounds; "
           f"load + trim {t_load * 1e3:.1f} ms (excluded)")
-    print(f"{'configuration':<20} {'us/frame':>9} {'fastest':>8} {'x realtime':>10} {'overhead':>9} "
-          f"{'other threads':>14}")
+    print(f"{'configuration':<26} {'us/frame':>9} {'fastest':>8} {'x realtime':>10} {'overhead':>9} "
+          f"{'(min)':>7} {'other threads':>14}")
     for k in names:
         med, fast = statistics.median(times[k]), min(times[k])
         ov = "" if k == "jsbsim bare" else f"{over[k] * 100:+.0f} %"
-        oth = f"{max(helper[k], 0.0) / reps * 1e3:.1f} ms" if k.startswith("loop") else ""
-        print(f"{k:<20} {med / frames * 1e6:9.2f} {fast / frames * 1e6:8.2f} {(frames * prep.setup.frame_s) / med:10.0f} "
-              f"{ov:>9} {oth:>14}")
+        ovm = "" if k == "jsbsim bare" else f"{over_min[k] * 100:+.0f} %"
+        oth = f"{max(helper[k], 0.0) / reps * 1e3:.1f} ms" if "loop" in k else ""
+        print(f"{k:<26} {med / frames * 1e6:9.2f} {fast / frames * 1e6:8.2f} {(frames * prep.setup.frame_s) / med:10.0f} "
+              f"{ov:>9} {ovm:>7} {oth:>14}")
+    print("old against new in the same rounds (CPU of the core's path / the Python loop's, per round):")
+    for c in COMPENSATORS:
+        r = [a / b for a, b in zip(times[f"loop, {c}"], times[f"python loop, {c}"])]
+        print(f"  {c:<14} median {statistics.median(r):.3f}, min {min(r):.3f}, max {max(r):.3f}")
     print()
     print("parts of a frame, each timed alone (us per call):")
     parts = components(prep, 5000 if args.quick else 20000)
@@ -286,13 +336,20 @@ def main(argv=None):
     own = parts["observe, 8 reads + y', y''"] + parts["2 control writes"] + parts["pilot step with remnant"]
     own += parts["regulator step"] + max(v for k, v in parts.items() if k.startswith("visual"))
     own += parts["fly() own lines (stand-ins)"] + parts["history(), per frame"]
-    measured = max(statistics.median(v) for k, v in times.items() if k.startswith("loop")) - base
-    print(f"  sum of parts (slowest observe and visual path, pilots, writes, fly() own lines, history()): "
+    measured = max(statistics.median(v) for k, v in times.items() if k.startswith("python loop")) - base
+    print(f"  Python loop: sum of parts (slowest observe and visual path, pilots, writes, fly() own lines, history()): "
           f"{own:.2f} us = {100 * own / (2 * parts['fdm.run() (x2 per frame)']):.0f} % of 2 fdm.run(); "
-          f"measured overhead of the slowest loop {measured / frames * 1e6:.2f} us per frame")
+          f"measured overhead of its slowest loop {measured / frames * 1e6:.2f} us per frame")
+    core_own = max(v for k, v in parts.items() if k.startswith("core frame")) + parts["history(), per frame"]
+    measured = max(statistics.median(v) for k, v in times.items() if k.startswith("loop")) - base
+    print(f"  core's path: slowest core frame without fdm.run() + history(): {core_own:.2f} us = "
+          f"{100 * core_own / (2 * parts['fdm.run() (x2 per frame)']):.0f} % of 2 fdm.run(); "
+          f"measured overhead of its slowest loop {measured / frames * 1e6:.2f} us per frame")
+    old_worst = max(v for k, v in over.items() if k.startswith("python loop"))
+    print(f"the Python loop (native=False), for comparison: worst {100 * old_worst:+.0f} %")
     worst = max(v for k, v in over.items() if k.startswith("loop"))
     print(load_line() + " (at end)")
-    print(f"goal (every compensator's loop <= bare + 25 %, median of the per-round ratios): "
+    print(f"goal (every compensator's loop, the default path, <= bare + 25 %, median of the per-round ratios): "
           f"{verdict(worst <= 0.25, quick=args.quick)} (worst {100 * worst:+.0f} %)")
     return 0
 
