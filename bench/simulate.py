@@ -315,15 +315,19 @@ def main(argv=None):
     print(f"737 roll tracking, {frames} frames of 1/60 s (JSBSim 120 Hz, 2 steps/frame), visual delay "
           f"{DELAY_FRAMES} frames; process CPU time, median (and fastest) of {reps} interleaved rounds; "
           f"load + trim {t_load * 1e3:.1f} ms (excluded)")
+    # "fastest/fastest": the fastest round against bare's fastest round, the figure least
+    # moved by other processes on a loaded machine (beside the verdict's median ratio).
+    bare_fast = min(times["jsbsim bare"])
     print(f"{'configuration':<26} {'us/frame':>9} {'fastest':>8} {'x realtime':>10} {'overhead':>9} "
-          f"{'(min)':>7} {'other threads':>14}")
+          f"{'(min)':>7} {'fastest/fastest':>16} {'other threads':>14}")
     for k in names:
         med, fast = statistics.median(times[k]), min(times[k])
         ov = "" if k == "jsbsim bare" else f"{over[k] * 100:+.0f} %"
         ovm = "" if k == "jsbsim bare" else f"{over_min[k] * 100:+.0f} %"
+        ovf = "" if k == "jsbsim bare" else f"{(fast / bare_fast - 1) * 100:+.1f} %"
         oth = f"{max(helper[k], 0.0) / reps * 1e3:.1f} ms" if "loop" in k else ""
         print(f"{k:<26} {med / frames * 1e6:9.2f} {fast / frames * 1e6:8.2f} {(frames * prep.setup.frame_s) / med:10.0f} "
-              f"{ov:>9} {ovm:>7} {oth:>14}")
+              f"{ov:>9} {ovm:>7} {ovf:>16} {oth:>14}")
     print("old against new in the same rounds (CPU of the core's path / the Python loop's, per round):")
     for c in COMPENSATORS:
         r = [a / b for a, b in zip(times[f"loop, {c}"], times[f"python loop, {c}"])]
@@ -348,6 +352,8 @@ def main(argv=None):
     old_worst = max(v for k, v in over.items() if k.startswith("python loop"))
     print(f"the Python loop (native=False), for comparison: worst {100 * old_worst:+.0f} %")
     worst = max(v for k, v in over.items() if k.startswith("loop"))
+    worst_fast = max(min(v) for k, v in times.items() if k.startswith("loop")) / bare_fast - 1
+    print(f"the default path's worst fastest round against bare's fastest: {100 * worst_fast:+.1f} %")
     print(load_line() + " (at end)")
     print(f"goal (every compensator's loop, the default path, <= bare + 25 %, median of the per-round ratios): "
           f"{verdict(worst <= 0.25, quick=args.quick)} (worst {100 * worst:+.0f} %)")
