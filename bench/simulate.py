@@ -34,7 +34,10 @@ The parts of a frame are then timed alone, and their sum (the slowest observe an
 path, both pilots, the writes, ``fly()``'s own lines and ``history()`` per frame) is set
 beside the measured overhead per frame of the Python loop; for the core's path, its
 frame without ``fdm.run()`` (the 8 reads, the core's step, the 2 writes, called from
-Rust, with a no-op in place of ``fdm.run``) beside its measured overhead. ``fly()``'s own lines are timed by flying the
+Rust, with a no-op in place of ``fdm.run``) beside its measured overhead. Last, both
+paths' whole :func:`simulate` with ``fdm.run`` a no-op after the trim (the work each adds
+to JSBSim per frame, per-run work included; the figure of the two paths least moved by
+other processes' use of the caches). ``fly()``'s own lines are timed by flying the
 same task with stand-ins for the aircraft, pilots and visual path that return constants
 (so the figure includes those trivial calls: an upper bound); ``history()`` on a real
 run's log, divided by its frames. No verdict from ``--quick`` (10-s runs).
@@ -160,6 +163,45 @@ def components(prep, n=20000):
     for c in COMPENSATORS:
         out[f"core frame, no run, {c}"] = native_frame(prep, c, n)
     return out
+
+
+class _StubbedRun:
+    """Patches :meth:`JSBSimAircraft.start` to swap JSBSim's ``fdm.run`` for a no-op builtin
+    after the trim (the aircraft stays at its trim) and to note the CPU time then."""
+
+    def __enter__(self):
+        from types import SimpleNamespace
+
+        import delaycomp.sim.aircraft as A
+
+        self.cls, self.start, self.t0 = A.JSBSimAircraft, A.JSBSimAircraft.start, None
+        start = self.start
+
+        def stubbed_start(ac):
+            r = start(ac)
+            ac._fdm = SimpleNamespace(run=tuple)
+            self.t0 = time.process_time()
+            return r
+
+        self.cls.start = stubbed_start
+        return self
+
+    def __exit__(self, *exc):
+        self.cls.start = self.start
+
+
+def loop_without_jsbsim(prep, task, comp, native, repeat=3):
+    """CPU us per frame of :func:`simulate` with ``fdm.run`` a no-op (the loop's own work
+    per frame plus its per-run work spread over the frames: what it adds to JSBSim), the
+    fastest of ``repeat`` runs."""
+    from delaycomp.sim.experiment import simulate
+
+    best = float("inf")
+    with _StubbedRun() as st:
+        for _ in range(repeat):
+            r = simulate(prep, task, seed=SEED, delay_frames=DELAY_FRAMES, compensator=comp, native=native)
+            best = min(best, time.process_time() - st.t0)
+    return best / r.t.size * 1e6
 
 
 def native_frame(prep, comp, n):
@@ -349,6 +391,11 @@ def main(argv=None):
     print(f"  core's path: slowest core frame without fdm.run() + history(): {core_own:.2f} us = "
           f"{100 * core_own / (2 * parts['fdm.run() (x2 per frame)']):.0f} % of 2 fdm.run(); "
           f"measured overhead of its slowest loop {measured / frames * 1e6:.2f} us per frame")
+    print("simulate() with fdm.run() a no-op (us per frame, fastest of 3; the whole run's work beside JSBSim):")
+    for c in COMPENSATORS:
+        py = loop_without_jsbsim(prep, task, c, False)
+        core = loop_without_jsbsim(prep, task, c, None)
+        print(f"  {c:<14} Python loop {py:5.2f}   core's path {core:5.2f}   ratio {core / py:.2f}")
     old_worst = max(v for k, v in over.items() if k.startswith("python loop"))
     print(f"the Python loop (native=False), for comparison: worst {100 * old_worst:+.0f} %")
     worst = max(v for k, v in over.items() if k.startswith("loop"))
