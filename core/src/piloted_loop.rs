@@ -497,6 +497,7 @@ impl PilotedLoop {
 /// The surface command's saturation at +-1, as the Python loop writes it (NaN
 /// stays NaN).
 #[inline]
+#[allow(clippy::manual_clamp)] // the Python loop's comparisons, written out
 fn clip(x: f64) -> f64 {
     if x < -1.0 {
         -1.0
@@ -512,6 +513,7 @@ mod tests {
     use super::*;
 
     /// A direct transcription of `LinearPilot`'s step (a deque as a Vec).
+    #[allow(clippy::too_many_arguments)]
     fn pilot_reference(b: &[f64], a: &[f64], es: f64, nd: usize, frac: f64, rr: f64, alpha: f64, noise: &[f64], e: &[f64]) -> Vec<f64> {
         let n = a.len();
         let mut z = vec![0.0; n.max(1)];
@@ -550,6 +552,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::type_complexity)]
     fn pilot_equals_its_transcription() {
         let e = signal(300);
         let noise: Vec<f64> = signal(300).iter().map(|x| 0.7 * x - 0.1).collect();
@@ -576,8 +579,8 @@ mod tests {
         let mut p = PilotStage::new(&[0.5, 0.0], &[-0.5], 1.0, 2, 0.0, 0.0, 0.0, &[]).unwrap();
         let out: Vec<f64> = (0..8).map(|_| p.step(1.0)).collect();
         assert_eq!(&out[..2], &[0.0, 0.0]);
-        for k in 2..8 {
-            assert_eq!(out[k], 1.0 - 0.5f64.powi((k - 1) as i32), "frame {k}");
+        for (k, &u) in out.iter().enumerate().skip(2) {
+            assert_eq!(u, 1.0 - 0.5f64.powi((k - 1) as i32), "frame {k}");
         }
     }
 

@@ -394,7 +394,7 @@ impl PyPilotedLoop {
             for _ in 0..substeps {
                 adv.call0()?;
             }
-            if self.inner.frames_done() % 256 == 0 {
+            if self.inner.frames_done().is_multiple_of(256) {
                 py.check_signals()?;
             }
         }
