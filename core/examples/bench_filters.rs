@@ -173,17 +173,29 @@ fn spike(b: [f64; 3], mu: f64, window: usize, max_streak: usize) -> Floor {
     })
 }
 
-/// `c . [y, dy, ddy, u, I]` with the trapezoidal integral of u (Eq. (4.57)).
+/// `c . [y, dy, ddy, u, I]` with the trapezoidal integral of
+/// `g = w_u u + w_y y` (Eq. (4.57); the design's default weights 1 and 0),
+/// summed as the core sums it (`statespace::Integral`): a running sum over
+/// blocks of `INTEGRAL_BLOCK` increments from -0.0, added to the integral at
+/// the last block's close. One loop, one frame after the other.
 fn state_space_coeff(c: [f64; 5], frame_s: f64) -> Floor {
+    let p = delaycomp::statespace::INTEGRAL_BLOCK;
+    let (w_u, w_y) = (1.0, 0.0);
     Box::new(move |x, out| {
         let (y, dy, ddy, u) = (x[0], x[1], x[2], x[3]);
         let h = 0.5 * frame_s;
-        let mut integral = 0.0;
-        let mut g_prev = u[0];
+        let (mut base, mut run, mut count) = (0.0, -0.0, 0);
+        let mut g_prev = w_u * u[0] + w_y * y[0];
         for k in 0..y.len() {
-            let g = u[k];
+            let g = w_u * u[k] + w_y * y[k];
+            let mut integral = base;
             if k > 0 {
-                integral += h * (g + g_prev);
+                run += h * (g + g_prev);
+                integral = base + run;
+                count += 1;
+                if count == p {
+                    (base, run, count) = (integral, -0.0, 0);
+                }
             }
             g_prev = g;
             out[k] = c[0] * y[k] + c[1] * dy[k] + c[2] * ddy[k] + c[3] * u[k] + c[4] * integral;

@@ -465,22 +465,29 @@ fn block_within(signals: &[&[f64]], k0: usize, k1: usize, max_abs: f64) -> bool 
     total <= max_abs || signals.iter().all(|s| all_within(&s[k0..k1], max_abs))
 }
 
-/// `sum |x|` in eight lanes (so that it vectorizes: one accumulator would be
-/// a chain of dependent adds). NaN if any x is NaN, infinite if any is; never
-/// below any |x| (whatever the order of the additions).
+/// `sum |x|` in sixteen lanes (so that it vectorizes, and so that the
+/// lanes' dependent adds overlap: eight lanes were four chains of two-wide
+/// adds, bound by the add's latency). NaN if any x is NaN, infinite if any
+/// is; never below any |x| (whatever the order of the additions).
+#[inline]
 pub(crate) fn abs_sum(s: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 8];
-    let chunks = s.chunks_exact(8);
+    const L: usize = 16;
+    let mut acc = [0.0f64; L];
+    let chunks = s.chunks_exact(L);
     let rest = chunks.remainder();
     for c in chunks {
-        for j in 0..8 {
+        for j in 0..L {
             acc[j] += c[j].abs();
         }
     }
     for (j, &x) in rest.iter().enumerate() {
         acc[j] += x.abs();
     }
-    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+    let mut t = [0.0f64; 4];
+    for j in 0..4 {
+        t[j] = (acc[j] + acc[j + 4]) + (acc[j + 8] + acc[j + 12]);
+    }
+    (t[0] + t[1]) + (t[2] + t[3])
 }
 
 

@@ -142,6 +142,7 @@ impl Stage {
     pub fn process_block_within(&mut self, x: &[&[f64]], out: &mut [f64], max_abs: f64) -> bool {
         match self {
             Stage::Velocity(f) => f.process_block_within(x[0], x[1], out, max_abs),
+            Stage::StateSpaceCoeff(f) => f.process_block_within(x[0], x[1], x[2], x[3], out, max_abs),
             _ => false,
         }
     }
