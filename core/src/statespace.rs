@@ -69,7 +69,7 @@ pub const INTEGRAL_BLOCK: usize = 32;
 /// ```
 ///
 /// for the computed increments `d(i)`, against `h = k` for the plain
-/// recursion `I(k) = I(k-1) + d(k)`: an hour at 60 Hz has h <= 13,515
+/// recursion `I(k) = I(k-1) + d(k)`: an hour at 60 Hz has h <= 6,781
 /// instead of 216,000 (`tests/integral_sum.rs` checks the bound against an
 /// exactly rounded sum). With a leak (`integral_leak_s`) the recursion
 /// `I(k) = a I(k-1) + d(k)` is kept as it is, one frame after the other.
