@@ -418,6 +418,10 @@ fn main() {
         let t = run_size(&mut cases, n, calls, rounds.max(1));
         results.push((n, calls, t));
     }
+    // Memory traffic alone at the long length: sums of 2 and of 4 input
+    // streams into one output (McFarland reads 2 streams, state_space_coeff
+    // 4), the least any kernel reading them can cost.
+    let streams = (!json).then(|| stream_floor(samples.max(16), rounds.max(1)));
     let load_after = load_average();
     let verdict = |ok: bool| if quick { "(quick: no verdict)" } else if ok { "met" } else { "NOT met" };
     let mcf = cases.iter().position(|c| c.name.starts_with("mcfarland (")).unwrap();
@@ -479,6 +483,42 @@ fn main() {
             verdict(rmed <= 1.0)
         );
     }
+    if let Some([two, four]) = streams {
+        println!();
+        println!("memory traffic alone, {} samples: out = a + b (2 input streams, as McFarland) {:.2} / {:.2} ns/sample ({:.1} GB/s read+written at the min),", samples.max(16), two.0, two.1, 24.0 / two.0);
+        println!("out = a + b + c + d (4 input streams, as state_space_coeff) {:.2} / {:.2} ns/sample ({:.1} GB/s): the 4-stream floor is {:.2}x the 2-stream one (median)", four.0, four.1, 40.0 / four.0, four.1 / two.1);
+    }
+}
+
+/// ns/sample (min, median over interleaved rounds) of `out = a + b` and of
+/// `out = ((a + b) + c) + d` over `n` samples.
+fn stream_floor(n: usize, rounds: usize) -> [(f64, f64); 2] {
+    let sig = signals(n);
+    let mut out = vec![0.0; n];
+    let mut t: [Vec<f64>; 2] = Default::default();
+    for r in 0..rounds {
+        for w in 0..2 {
+            let which = (w + r) % 2;
+            let mut best = f64::INFINITY;
+            for _ in 0..REPS {
+                let t0 = Instant::now();
+                let s = black_box(&sig);
+                if which == 0 {
+                    for ((o, &a), &b) in out.iter_mut().zip(&s[0]).zip(&s[1]) {
+                        *o = a + b;
+                    }
+                } else {
+                    for ((((o, &a), &b), &c), &d) in out.iter_mut().zip(&s[0]).zip(&s[1]).zip(&s[2]).zip(&s[3]) {
+                        *o = ((a + b) + c) + d;
+                    }
+                }
+                black_box(&mut out);
+                best = best.min(t0.elapsed().as_secs_f64() * 1e9 / n as f64);
+            }
+            t[which].push(best);
+        }
+    }
+    [min_median(&t[0]), min_median(&t[1])]
 }
 
 fn usage(arg: &str) -> ! {

@@ -371,9 +371,13 @@ impl Filter {
         if nc == 1 && n > 0 {
             let ni = signals.len();
             let ch = &mut self.channels[0];
+            // Kinds of one or two inputs take longer blocks (their inputs and
+            // output still fit L1): fewer per-block costs (the dispatch, the
+            // fused guard's saved state, a delay line's ring update).
+            let block = (4 * GUARD_BLOCK / ni.max(1)).clamp(GUARD_BLOCK, 4 * GUARD_BLOCK);
             let mut k0 = 0;
             while k0 < n {
-                let k1 = (k0 + GUARD_BLOCK).min(n);
+                let k1 = (k0 + block).min(n);
                 let mut part: [&[f64]; MAX_INPUTS] = [&[]; MAX_INPUTS];
                 for (p, s) in part.iter_mut().zip(signals) {
                     *p = &s[k0..k1];
