@@ -487,11 +487,13 @@ pub(crate) fn abs_sum(s: &[f64]) -> f64 {
     for (j, &x) in rest.iter().enumerate() {
         acc[j] += x.abs();
     }
-    let mut t = [0.0f64; 4];
-    for j in 0..4 {
-        t[j] = (acc[j] + acc[j + 4]) + (acc[j + 8] + acc[j + 12]);
+    // Lanes j and j + 2, + 4, ... first (vertical adds of adjacent pairs,
+    // which keeps the vectorizer's lanes as they are), then the two halves.
+    let mut t = [0.0f64; 2];
+    for j in 0..2 {
+        t[j] = ((acc[j] + acc[j + 2]) + (acc[j + 4] + acc[j + 6])) + ((acc[j + 8] + acc[j + 10]) + (acc[j + 12] + acc[j + 14]));
     }
-    (t[0] + t[1]) + (t[2] + t[3])
+    t[0] + t[1]
 }
 
 
