@@ -19,6 +19,9 @@
 //! floor's output is checked against the filter's (the floor really is the
 //! same arithmetic). The load average (`/proc/loadavg`) is printed before and
 //! after. `--quick` (3 rounds, 2*10^5 samples) never prints a verdict.
+//! Last, the memory traffic alone at `--samples`: sums of 2 and of 4 input
+//! streams into one output (McFarland reads two, state_space_coeff four),
+//! the least any kernel reading those streams can cost there.
 
 use std::hint::black_box;
 use std::time::Instant;
