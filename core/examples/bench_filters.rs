@@ -19,6 +19,9 @@
 //! floor's output is checked against the filter's (the floor really is the
 //! same arithmetic). The load average (`/proc/loadavg`) is printed before and
 //! after. `--quick` (3 rounds, 2*10^5 samples) never prints a verdict.
+//! Last, the memory traffic alone at `--samples`: sums of 2 and of 4 input
+//! streams into one output (McFarland reads two, state_space_coeff four),
+//! the least any kernel reading those streams can cost there.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -173,17 +176,29 @@ fn spike(b: [f64; 3], mu: f64, window: usize, max_streak: usize) -> Floor {
     })
 }
 
-/// `c . [y, dy, ddy, u, I]` with the trapezoidal integral of u (Eq. (4.57)).
+/// `c . [y, dy, ddy, u, I]` with the trapezoidal integral of
+/// `g = w_u u + w_y y` (Eq. (4.57); the design's default weights 1 and 0),
+/// summed as the core sums it (`statespace::Integral`): a running sum over
+/// blocks of `INTEGRAL_BLOCK` increments from -0.0, added to the integral at
+/// the last block's close. One loop, one frame after the other.
 fn state_space_coeff(c: [f64; 5], frame_s: f64) -> Floor {
+    let p = delaycomp::statespace::INTEGRAL_BLOCK;
+    let (w_u, w_y) = (1.0, 0.0);
     Box::new(move |x, out| {
         let (y, dy, ddy, u) = (x[0], x[1], x[2], x[3]);
         let h = 0.5 * frame_s;
-        let mut integral = 0.0;
-        let mut g_prev = u[0];
+        let (mut base, mut run, mut count) = (0.0, -0.0, 0);
+        let mut g_prev = w_u * u[0] + w_y * y[0];
         for k in 0..y.len() {
-            let g = u[k];
+            let g = w_u * u[k] + w_y * y[k];
+            let mut integral = base;
             if k > 0 {
-                integral += h * (g + g_prev);
+                run += h * (g + g_prev);
+                integral = base + run;
+                count += 1;
+                if count == p {
+                    (base, run, count) = (integral, -0.0, 0);
+                }
             }
             g_prev = g;
             out[k] = c[0] * y[k] + c[1] * dy[k] + c[2] * ddy[k] + c[3] * u[k] + c[4] * integral;
@@ -406,6 +421,10 @@ fn main() {
         let t = run_size(&mut cases, n, calls, rounds.max(1));
         results.push((n, calls, t));
     }
+    // Memory traffic alone at the long length: sums of 2 and of 4 input
+    // streams into one output (McFarland reads 2 streams, state_space_coeff
+    // 4), the least any kernel reading them can cost.
+    let streams = (!json).then(|| stream_floor(samples.max(16), rounds.max(1)));
     let load_after = load_average();
     let verdict = |ok: bool| if quick { "(quick: no verdict)" } else if ok { "met" } else { "NOT met" };
     let mcf = cases.iter().position(|c| c.name.starts_with("mcfarland (")).unwrap();
@@ -467,6 +486,42 @@ fn main() {
             verdict(rmed <= 1.0)
         );
     }
+    if let Some([two, four]) = streams {
+        println!();
+        println!("memory traffic alone, {} samples: out = a + b (2 input streams, as McFarland) {:.2} / {:.2} ns/sample ({:.1} GB/s read+written at the min),", samples.max(16), two.0, two.1, 24.0 / two.0);
+        println!("out = a + b + c + d (4 input streams, as state_space_coeff) {:.2} / {:.2} ns/sample ({:.1} GB/s): the 4-stream floor is {:.2}x the 2-stream one (median)", four.0, four.1, 40.0 / four.0, four.1 / two.1);
+    }
+}
+
+/// ns/sample (min, median over interleaved rounds) of `out = a + b` and of
+/// `out = ((a + b) + c) + d` over `n` samples.
+fn stream_floor(n: usize, rounds: usize) -> [(f64, f64); 2] {
+    let sig = signals(n);
+    let mut out = vec![0.0; n];
+    let mut t: [Vec<f64>; 2] = Default::default();
+    for r in 0..rounds {
+        for w in 0..2 {
+            let which = (w + r) % 2;
+            let mut best = f64::INFINITY;
+            for _ in 0..REPS {
+                let t0 = Instant::now();
+                let s = black_box(&sig);
+                if which == 0 {
+                    for ((o, &a), &b) in out.iter_mut().zip(&s[0]).zip(&s[1]) {
+                        *o = a + b;
+                    }
+                } else {
+                    for ((((o, &a), &b), &c), &d) in out.iter_mut().zip(&s[0]).zip(&s[1]).zip(&s[2]).zip(&s[3]) {
+                        *o = ((a + b) + c) + d;
+                    }
+                }
+                black_box(&mut out);
+                best = best.min(t0.elapsed().as_secs_f64() * 1e9 / n as f64);
+            }
+            t[which].push(best);
+        }
+    }
+    [min_median(&t[0]), min_median(&t[1])]
 }
 
 fn usage(arg: &str) -> ! {

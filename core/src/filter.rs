@@ -371,9 +371,13 @@ impl Filter {
         if nc == 1 && n > 0 {
             let ni = signals.len();
             let ch = &mut self.channels[0];
+            // Kinds of one or two inputs take longer blocks (their inputs and
+            // output still fit L1): fewer per-block costs (the dispatch, the
+            // fused guard's saved state, a delay line's ring update).
+            let block = (4 * GUARD_BLOCK / ni.max(1)).clamp(GUARD_BLOCK, 4 * GUARD_BLOCK);
             let mut k0 = 0;
             while k0 < n {
-                let k1 = (k0 + GUARD_BLOCK).min(n);
+                let k1 = (k0 + block).min(n);
                 let mut part: [&[f64]; MAX_INPUTS] = [&[]; MAX_INPUTS];
                 for (p, s) in part.iter_mut().zip(signals) {
                     *p = &s[k0..k1];
@@ -465,22 +469,31 @@ fn block_within(signals: &[&[f64]], k0: usize, k1: usize, max_abs: f64) -> bool 
     total <= max_abs || signals.iter().all(|s| all_within(&s[k0..k1], max_abs))
 }
 
-/// `sum |x|` in eight lanes (so that it vectorizes: one accumulator would be
-/// a chain of dependent adds). NaN if any x is NaN, infinite if any is; never
-/// below any |x| (whatever the order of the additions).
+/// `sum |x|` in sixteen lanes (so that it vectorizes, and so that the
+/// lanes' dependent adds overlap: eight lanes were four chains of two-wide
+/// adds, bound by the add's latency). NaN if any x is NaN, infinite if any
+/// is; never below any |x| (whatever the order of the additions).
+#[inline]
 pub(crate) fn abs_sum(s: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 8];
-    let chunks = s.chunks_exact(8);
+    const L: usize = 16;
+    let mut acc = [0.0f64; L];
+    let chunks = s.chunks_exact(L);
     let rest = chunks.remainder();
     for c in chunks {
-        for j in 0..8 {
+        for j in 0..L {
             acc[j] += c[j].abs();
         }
     }
     for (j, &x) in rest.iter().enumerate() {
         acc[j] += x.abs();
     }
-    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+    // Lanes j and j + 2, + 4, ... first (vertical adds of adjacent pairs,
+    // which keeps the vectorizer's lanes as they are), then the two halves.
+    let mut t = [0.0f64; 2];
+    for j in 0..2 {
+        t[j] = ((acc[j] + acc[j + 2]) + (acc[j + 4] + acc[j + 6])) + ((acc[j + 8] + acc[j + 10]) + (acc[j + 12] + acc[j + 14]));
+    }
+    t[0] + t[1]
 }
 
 
