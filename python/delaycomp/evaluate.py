@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import metrics as M
+from . import metrics_batch as MB
 from . import predictors as P
 from .errors import DataError, DesignError, naming_run
 from .threads import limit_blas_threads, single_thread_blas
@@ -245,6 +246,8 @@ def evaluate_run(run, predictors=None, delays_frames=(3, 6, 12, 17), warmup_s=No
         e_unc = M.error_index(compensate(y, n)[w0:], y_w)
         wb = ctx.window_basis(w0)
         fit_floor = M.error_index(y_w, wb.B @ ctx.fit.coef)
+        # predict every predictor of the delay, then score them together (metrics_batch)
+        pending = []
         for name in predictors:
             spec = specs[name] if specs and name in specs else P.get(name)
             rec = {
@@ -269,32 +272,30 @@ def evaluate_run(run, predictors=None, delays_frames=(3, 6, 12, 17), warmup_s=No
             except P.PredictorUnavailable as e:
                 rec.update(_nan_record())
                 rec["error"] = str(e)
-                out.append(rec)
-                if on_result:
-                    on_result(rec)
+                pending.append((rec, None))
                 continue
-            y_c = compensate(y_p, n)
-            yc_w = y_c[w0:]
-            E = M.error_index(yc_w, y_w)
-            p_fit, fs = M.effective_prediction_fit(run.t[w0:], yc_w, ctx.fit, n * T, T, _wb=wb)
-            al = M.time_alignment(y_c, y, n, w0, spline=ctx.spline)
-            sp = M.spikes(y_p, y, mu=spike_mu, start=max(w0 - n, 0), _md=ctx.spike_reference)
-            nfin = int(np.count_nonzero(np.isfinite(yc_w - y_w)))
-            rec.update(
-                gain_error_index=E,
-                gain_error_normalized=E / e_unc if e_unc > 0 else math.nan,
-                gain_error_rms=math.sqrt(E / nfin) if nfin else math.nan,
-                gain_error_fit=fs.gain_error_index,
-                fit_floor=fit_floor,
-                gain_error_aligned=al.residual_index,
-                effective_prediction_ms=p_fit * 1e3,
-                effective_prediction_align_ms=(n - al.shift_frames) * T * 1e3,
-                spike_count=sp.count,
-                spike_events=sp.events,
-                max_spike_ratio=sp.max_ratio,
-            )
-            if spectra:
-                rec["freq"] = ctx.welch_reference(w0).frequency_error(yc_w)
+            pending.append((rec, y_p))
+        scores = iter(MB.delay_metrics(ctx, n, w0, [y_p for _, y_p in pending if y_p is not None],
+                                       spike_mu=spike_mu, spectra=spectra))
+        for rec, y_p in pending:
+            if y_p is not None:
+                m = next(scores)
+                E, nfin = m["E"], m["nfin"]
+                rec.update(
+                    gain_error_index=E,
+                    gain_error_normalized=E / e_unc if e_unc > 0 else math.nan,
+                    gain_error_rms=math.sqrt(E / nfin) if nfin else math.nan,
+                    gain_error_fit=m["gain_error_fit"],
+                    fit_floor=fit_floor,
+                    gain_error_aligned=m["align_residual"],
+                    effective_prediction_ms=m["p_fit_s"] * 1e3,
+                    effective_prediction_align_ms=(n - m["align_shift_frames"]) * T * 1e3,
+                    spike_count=m["spike_count"],
+                    spike_events=m["spike_events"],
+                    max_spike_ratio=m["max_spike_ratio"],
+                )
+                if spectra:
+                    rec["freq"] = m["freq"]
             out.append(rec)
             if on_result:
                 on_result(rec)

@@ -1,0 +1,383 @@
+"""The metrics of one run and delay for many predictions at once: the predictions of a
+delay stacked as a ``(P, n)`` array and every metric of :func:`delaycomp.evaluate.evaluate_run`
+computed for all rows together (Eq. (5.1) E and its normalized and RMS forms, the spikes of
+Eq. (4.1), the least-squares time alignment, the smooth-fit shift of Sec. 5.1 and the Welch
+gain and phase errors).
+
+The per-prediction functions of :mod:`delaycomp.metrics` stay the public API and the
+reference; this module repeats their arithmetic over rows so that each numpy call's fixed
+cost (2-20 us) is paid once per delay instead of once per prediction. Where the batched
+form runs the same IEEE operations in the same order as the reference (elementwise
+arithmetic, per-row BLAS calls, reductions along the same axis), the results are the same
+bit for bit; the smooth-fit shift solves its window least squares with all rows as
+right-hand sides of one product (a matrix-matrix instead of a matrix-vector BLAS call),
+which rounds differently: ``tests/test_metrics_batch.py`` states the tolerances.
+
+Rows whose prediction has a non-finite sample, and every row of a run whose ``y`` has one,
+take the reference functions (their handling of missing samples is theirs), so their
+records are today's.
+"""
+
+import math
+
+import numpy as np
+
+from . import metrics as M
+
+__all__ = ["compensate_rows", "DelayMetrics", "delay_metrics"]
+
+
+def compensate_rows(YP, delay_frames):
+    """``Y_c[:, k] = Y_p[:, k - n]`` for every row, the first n samples holding each row's
+    first sample: :func:`delaycomp.evaluate.compensate` over rows (the same copies).
+
+    Parameters
+    ----------
+    YP : ndarray
+        ``(P, N)`` predictions.
+    delay_frames : int
+        The delay n in frames.
+
+    Returns
+    -------
+    ndarray
+        ``(P, N)``.
+    """
+    n = int(delay_frames)
+    YP = np.asarray(YP, dtype=float)
+    out = np.empty_like(YP)
+    out[:, n:] = YP[:, : YP.shape[1] - n]
+    out[:, :n] = YP[:, :1]
+    return out
+
+
+class DelayMetrics:
+    """The per-(run, delay) quantities shared by every prediction of that delay, and the
+    batched metrics of :func:`delay_metrics`.
+
+    Parameters
+    ----------
+    ctx : delaycomp.evaluate.RunContext
+        The run's cached analysis (smooth fit, spline, window bases, Welch and spike
+        references).
+    delay_frames : int
+        The delay n.
+    start : int
+        The first sample of the evaluation window (the warm-up).
+    spike_mu : float
+        Threshold mu of Eq. (4.1).
+    """
+
+    def __init__(self, ctx, delay_frames, start, spike_mu):
+        run = ctx.run
+        self.ctx = ctx
+        self.n = int(delay_frames)
+        self.w0 = int(start)
+        self.T = float(run.frame_s)
+        self.mu = float(spike_mu)
+        if not self.mu > 0:
+            raise M.DesignError(f"mu must be > 0, got {spike_mu!r}")
+        self.y = np.asarray(run.y, dtype=float)
+        self.t = np.asarray(run.t, dtype=float)
+        self.y_finite = bool(np.all(np.isfinite(self.y)))
+
+    # -- the reference path, one prediction ------------------------------------------
+    def reference(self, y_p, spectra):
+        """The metrics of one prediction by the per-prediction functions (the code
+        :func:`delaycomp.evaluate.evaluate_run` ran before the batched path)."""
+        from .evaluate import compensate
+
+        ctx, n, w0, T, y = self.ctx, self.n, self.w0, self.T, self.y
+        y_w = y[w0:]
+        y_c = compensate(y_p, n)
+        yc_w = y_c[w0:]
+        E = M.error_index(yc_w, y_w)
+        p_fit, fs = M.effective_prediction_fit(self.t[w0:], yc_w, ctx.fit, n * T, T, _wb=ctx.window_basis(w0))
+        al = M.time_alignment(y_c, y, n, w0, spline=ctx.spline)
+        sp = M.spikes(y_p, y, mu=self.mu, start=max(w0 - n, 0), _md=ctx.spike_reference)
+        nfin = int(np.count_nonzero(np.isfinite(yc_w - y_w)))
+        out = {
+            "E": E, "nfin": nfin, "gain_error_fit": fs.gain_error_index, "shift_fit_s": fs.shift_s,
+            "p_fit_s": p_fit, "align_shift_frames": al.shift_frames, "align_residual": al.residual_index,
+            "spike_count": sp.count, "spike_events": sp.events, "max_spike_ratio": sp.max_ratio,
+        }
+        if spectra:
+            out["freq"] = ctx.welch_reference(w0).frequency_error(yc_w)
+        return out
+
+    # -- the batched path ----------------------------------------------------------
+    def batch(self, YP, spectra):
+        """The metrics of every row of ``YP`` (``(P, N)``, all finite, with finite
+        ``y``); a list of dicts with the keys of :meth:`reference`."""
+        n, w0 = self.n, self.w0
+        YC = compensate_rows(YP, n)
+        P_ = YP.shape[0]
+        D = YC[:, w0:] - self.y[w0:]
+        # Eq. (5.1): one BLAS dot per row, as error_index computes it (the same bits)
+        E = [float(np.dot(d, d)) for d in D]
+        nfin = D.shape[1]
+        count, events, max_ratio = self._spikes(YP)
+        p_fit, shift_fit, gei = self._fit_shift(YC)
+        al_shift, al_res = self._alignment(YC)
+        freqs = self._frequency_errors(YC) if spectra else None
+        out = []
+        for i in range(P_):
+            rec = {
+                "E": E[i], "nfin": nfin, "gain_error_fit": gei[i], "shift_fit_s": shift_fit[i],
+                "p_fit_s": p_fit[i], "align_shift_frames": al_shift[i], "align_residual": al_res[i],
+                "spike_count": count[i], "spike_events": events[i], "max_spike_ratio": max_ratio[i],
+            }
+            if spectra:
+                rec["freq"] = freqs[i]
+            out.append(rec)
+        return out
+
+    def _spikes(self, YP):
+        """Eq. (4.1) per row (:func:`delaycomp.metrics.spikes`, elementwise: the same bits)."""
+        md = self.ctx.spike_reference
+        dp = np.abs(np.diff(YP, axis=1, prepend=YP[:, :1]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(md > 0, dp / md, 0.0)
+        r = np.where(np.isfinite(r), r, 0.0)[:, max(self.w0 - self.n, 0):]
+        hit = r >= self.mu
+        count = hit.sum(axis=1)
+        h8 = np.zeros((hit.shape[0], hit.shape[1] + 1), dtype=np.int8)
+        h8[:, 1:] = hit
+        events = np.count_nonzero(np.diff(h8, axis=1) == 1, axis=1)
+        mx = r.max(axis=1) if r.shape[1] else np.zeros(r.shape[0])
+        return [int(c) for c in count], [int(e) for e in events], [float(m) for m in mx]
+
+    def _fit_shift(self, YC):
+        """:func:`delaycomp.metrics.effective_prediction_fit` per row: the window least
+        squares (corrected semi-normal equations, :class:`metrics._WindowBasis`) with every
+        row as a right-hand side, then the coarse and fine shift grids of
+        :func:`metrics.fit_shift` for all rows. Returns (prediction s, shift s, gain error
+        index) per row."""
+        ctx, n, w0, T = self.ctx, self.n, self.w0, self.T
+        wb = ctx.window_basis(w0)
+        Y = YC[:, w0:].T  # (m, P): the rows as right-hand sides
+        B = wb.B
+        if wb._cho is None:
+            coef = np.linalg.lstsq(B, Y, rcond=None)[0]
+        else:
+            from scipy.linalg import cho_solve
+
+            coef = cho_solve(wb._cho, B.T @ Y, check_finite=False)
+            R = Y - B @ coef
+            coef = coef + cho_solve(wb._cho, B.T @ R, check_finite=False)
+        R = Y - B @ coef
+        gei = [float(g) for g in np.einsum("ij,ij->j", R, R)]
+        coef = np.ascontiguousarray(coef.T)  # (P, n_coef)
+        d = float(n * T)
+        m = 5 * T
+        step = 0.1 * T
+        grids = wb.shift_grids(ctx.fit, -d - m, 2 * d + m, step)
+        G = wb.G
+        Dc = coef[:, None, :] - grids.coarse_coef[None, :, :]
+        kcs = np.argmin(np.sum((Dc @ G) * Dc, axis=2), axis=1)
+        shifts = [0.0] * coef.shape[0]
+        # rows grouped by coarse point: the fine grid (and its length) is the coarse point's
+        for kc in np.unique(kcs):
+            rows = np.flatnonzero(kcs == kc)
+            grid, fine_coef = grids.fine(int(kc))
+            Df = coef[rows][:, None, :] - fine_coef[None, :, :]
+            costs = np.sum((Df @ G) * Df, axis=2)
+            for r_, cost in zip(rows, costs):
+                k = int(np.argmin(cost))
+                s = float(grid[k])
+                if 0 < k < grid.size - 1:
+                    a, b, c = (float(v) for v in cost[k - 1:k + 2])
+                    den = a - 2 * b + c
+                    if den > 0:
+                        s += min(max(0.5 * (a - c) / den, -0.5), 0.5) * step
+                shifts[r_] = s
+        return [d - s for s in shifts], shifts, gei
+
+    def _alignment(self, YC):
+        """:func:`delaycomp.metrics.time_alignment` per row (finite rows and y): the
+        whole-frame costs of all shifts of all rows as one matrix product (they locate the
+        minimum only), the best shift and its neighbours recomputed per row as sums of
+        squared differences (the reference's numbers), and the spline-cost minima of all
+        rows' two intervals from one batched eigenvalue call, with the polynomial
+        arithmetic of :func:`metrics._spline_cost_mins` done elementwise over rows (the
+        same IEEE operations in the same order). Returns (shift frames, residual) per row."""
+        n, yy = self.n, self.y
+        N = yy.size
+        lo_m = int(math.floor(-n - 5))
+        hi_m = int(math.ceil(2 * n + 5))
+        i0 = max(self.w0, hi_m + 1, 0)
+        i1 = min(N, N + lo_m - 1) if lo_m < 0 else N
+        if i1 - i0 < 10:
+            raise M.DataError(f"evaluation window too short for alignment ({i1 - i0} samples)")
+        L = i1 - i0
+        ms = np.arange(lo_m, hi_m + 1)
+        TG = YC[:, i0:i1]
+        # window j of W is yy[i0 - ms[j] : i1 - ms[j]] (ms ascending: the windows run backwards)
+        W = np.lib.stride_tricks.sliding_window_view(yy[i0 - hi_m:i1 - lo_m], L)[::-1]
+        sq = np.concatenate(([0.0], np.cumsum(yy * yy)))
+        st = i0 - ms
+        energy = sq[st + L] - sq[st]
+        tt = np.einsum("ij,ij->i", TG, TG)
+        approx = tt[:, None] - 2.0 * (TG @ W.T) + energy[None, :]
+        ks = np.argmin(approx, axis=1)
+        P_ = TG.shape[0]
+        m0s = np.empty(P_, dtype=np.int64)
+        best_c = np.empty(P_)
+        for i in range(P_):
+            k = int(ks[i])
+            ex_best, ex_j = math.inf, -1
+            for j in range(max(k - 1, 0), min(k + 2, ms.size)):
+                dd = TG[i] - yy[i0 - ms[j]:i1 - ms[j]]
+                v = dd @ dd
+                if v < ex_best or ex_j < 0:
+                    ex_best, ex_j = v, j
+            m0s[i] = ms[ex_j]
+            best_c[i] = float(ex_best)
+        best_s = m0s.astype(float)
+        # spline-cost minima on the intervals m0 - 1 and m0 of every row (2P polynomials)
+        c = self.ctx.spline.c
+        mm = np.concatenate([m0s - 1, m0s])
+        rows = np.concatenate([np.arange(P_), np.arange(P_)])
+        J = (i0 - mm - 1)[:, None] + np.arange(L)[None, :]
+        Bs = np.empty((mm.size, 4, L))
+        Bs[:, 0] = TG[rows] - c[3][J]
+        Bs[:, 1] = -c[2][J]
+        Bs[:, 2] = -c[1][J]
+        Bs[:, 3] = -c[0][J]
+        Gs = Bs @ Bs.transpose(0, 2, 1)
+        us, vs = _spline_minima(Gs)
+        for h in range(2):
+            for i in range(P_):
+                j = h * P_ + i
+                if vs[j] < best_c[i]:
+                    best_s[i] = float(mm[j]) + 1.0 - us[j]
+                    best_c[i] = vs[j]
+        return [float(s) for s in best_s], [float(v) for v in best_c]
+
+    def _frequency_errors(self, YC):
+        """:meth:`metrics._WelchReference.frequency_error` per row, the segments of all rows
+        in one detrend and one rfft call."""
+        wr = self.ctx.welch_reference(self.w0)
+        if wr._seg is None:
+            wr._seg = M._WelchSegments(wr.n, wr.frame_s, wr.nper)
+        seg_ = wr._seg
+        x = seg_.x
+        # each row's segments gathered into a fresh array and its detrend slopes by one
+        # matrix-vector product, as the reference does: OpenBLAS's gemv rounds a row
+        # differently with its place in a block of rows and with the buffer's alignment,
+        # so a product over the stacked rows (or over a view into them) would not give
+        # the reference's bits
+        segs = [yc[seg_.idx] for yc in YC[:, self.w0:]]
+        slope = np.stack([s @ x for s in segs]) / seg_.sxx
+        S = np.stack(segs)  # (P, segments, nper)
+        P_, nseg, nper_ = S.shape
+        # the segment means as one 2-D reduction (the reference's, row by row)
+        mean = S.reshape(P_ * nseg, nper_).mean(axis=1, keepdims=True).reshape(P_, nseg, 1)
+        S = S - mean - slope[:, :, None] * x
+        C = np.fft.rfft(S * seg_.win, axis=2) * seg_.scale
+        nper = wr.nper
+        pcc = _density_rows(C, C, nper).real
+        pyc = _density_rows(wr.Y[None], C, nper)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h = pyc / wr.pyy
+            coh = np.abs(pyc) ** 2 / (wr.pyy * pcc)
+        gain = np.abs(h)
+        phase = np.degrees(np.angle(h))
+        coh = np.nan_to_num(coh, nan=0.0)
+        return [M.FrequencyError(f_hz=wr.f, gain=gain[i], phase_deg=phase[i], coherence=coh[i])
+                for i in range(C.shape[0])]
+
+
+def _density_rows(X, Y, nper):
+    """:func:`metrics._density` of each row's segments (axis 1)."""
+    p = np.mean(np.conj(X) * Y, axis=1)
+    if nper % 2:
+        p[:, 1:] *= 2
+    else:
+        p[:, 1:-1] *= 2
+    return p
+
+
+def _spline_minima(Gs):
+    """The minima on u in [0, 1] of the degree-6 costs ``sum_pq G_pq u^(p+q)`` of a stack
+    of 4x4 Gram matrices, as :func:`metrics._spline_cost_mins` finds them (end points and
+    the real roots of the derivative in (0, 1) from the eigenvalues of its companion
+    matrix, numpy's ``polycompanion`` layout); the polynomial arithmetic elementwise over
+    the stack, in the reference's order. Returns (u, cost) arrays."""
+    K = Gs.shape[0]
+    poly = np.zeros((K, 7))
+    for p_ in range(4):
+        for q in range(4):
+            poly[:, p_ + q] += Gs[:, p_, q]
+    der = poly[:, 1:] * np.arange(1, 7, dtype=float)
+    U = np.full((K, 7), np.nan)
+    U[:, 0] = 0.0
+    U[:, 1] = 1.0
+    ok = der[:, -1] != 0.0
+    if ok.any():
+        d = der[ok]
+        comp = np.zeros((d.shape[0], 5, 5))
+        comp[:, 1:, :-1] = np.eye(4)
+        comp[:, :, -1] -= d[:, :-1] / d[:, -1:]
+        roots = np.sort(np.linalg.eigvals(comp), axis=1)
+        good = (np.abs(roots.imag) < 1e-9) & (roots.real > 0.0) & (roots.real < 1.0)
+        U[ok, 2:] = np.where(good, roots.real, np.nan)
+    for j in np.flatnonzero(~ok):
+        # a derivative of lower degree: numpy's polyroots, as the reference
+        rts = np.polynomial.polynomial.polyroots(der[j])
+        vals = [float(complex(r).real) for r in rts.tolist()
+                if abs(complex(r).imag) < 1e-9 and 0.0 < complex(r).real < 1.0]
+        U[j, 2:2 + len(vals)] = vals
+    # Horner, as polyval: v = poly[6] + u*0, then v = poly[i] + v*u
+    Uz = np.where(np.isnan(U), 0.0, U)
+    v = poly[:, 6:7] + Uz * 0.0
+    for i in range(5, -1, -1):
+        v = poly[:, i:i + 1] + v * Uz
+    v = np.where(np.isnan(U), np.inf, v)
+    k = np.argmin(v, axis=1)
+    u = U[np.arange(K), k]
+    cost = np.maximum(v[np.arange(K), k], 0.0)
+    return u, cost
+
+
+def delay_metrics(ctx, delay_frames, start, predictions, spike_mu=2.5, spectra=False):
+    """The metrics of every prediction of one run and delay.
+
+    Parameters
+    ----------
+    ctx : delaycomp.evaluate.RunContext
+        The run's cached analysis.
+    delay_frames : int
+        The delay n in frames.
+    start : int
+        First sample of the evaluation window (the warm-up).
+    predictions : sequence of ndarray
+        The predictions ``y_p`` (each of the run's length).
+    spike_mu : float, optional
+        Threshold mu of Eq. (4.1).
+    spectra : bool, optional
+        Also the Welch gain and phase errors (key ``freq``).
+
+    Returns
+    -------
+    list of dict
+        Per prediction, in order: ``E`` (Eq. (5.1)), ``nfin`` (finite samples of
+        ``y_c - y`` in the window), ``gain_error_fit``, ``shift_fit_s`` and ``p_fit_s``
+        (:func:`delaycomp.metrics.effective_prediction_fit`), ``align_shift_frames`` and
+        ``align_residual`` (:func:`delaycomp.metrics.time_alignment`), ``spike_count``,
+        ``spike_events``, ``max_spike_ratio`` (:func:`delaycomp.metrics.spikes`) and with
+        ``spectra`` ``freq`` (:func:`delaycomp.metrics.frequency_error`).
+    """
+    dm = DelayMetrics(ctx, delay_frames, start, spike_mu)
+    preds = [np.asarray(p, dtype=float) for p in predictions]
+    out = [None] * len(preds)
+    fast = []
+    for i, p in enumerate(preds):
+        if dm.y_finite and p.shape == dm.y.shape and bool(np.isfinite(p).all()):
+            fast.append(i)
+        else:
+            out[i] = dm.reference(p, spectra)
+    if fast:
+        for i, rec in zip(fast, dm.batch(np.stack([preds[i] for i in fast]), spectra)):
+            out[i] = rec
+    return out
