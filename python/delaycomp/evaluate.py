@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import metrics as M
+from . import filterpool
 from . import metrics_batch as MB
 from . import predictors as P
 from .errors import DataError, DesignError, naming_run
@@ -113,7 +114,8 @@ def predict(run, predictor, delay_frames, options=None, warmup=None, signals=Non
         if warmup is None:
             warmup = warmup_frames(n, run.frame_s)
         opts.setdefault("start", int(warmup))
-        f = P.make(predictor, run.frame_s, n, run, opts)
+        # a filter whose design does not depend on the run is built once per thread (reset below)
+        f = filterpool.make(predictor, run.frame_s, n, run, opts)
     else:
         f = predictor
     sig = run_signals(run) if signals is None else signals

@@ -175,22 +175,30 @@ class DelayMetrics:
         G = wb.G
         Dc = coef[:, None, :] - grids.coarse_coef[None, :, :]
         kcs = np.argmin(np.sum((Dc @ G) * Dc, axis=2), axis=1)
-        shifts = [0.0] * coef.shape[0]
-        # rows grouped by coarse point: the fine grid (and its length) is the coarse point's
-        for kc in np.unique(kcs):
-            rows = np.flatnonzero(kcs == kc)
-            grid, fine_coef = grids.fine(int(kc))
-            Df = coef[rows][:, None, :] - fine_coef[None, :, :]
+        fine = [grids.fine(int(kc)) for kc in kcs]
+        if len({g.size for g, _ in fine}) == 1:
+            # every row's fine grid has the same length (the usual case): one stacked product
+            grid = np.stack([g for g, _ in fine])
+            Df = coef[:, None, :] - np.stack([fc for _, fc in fine])
             costs = np.sum((Df @ G) * Df, axis=2)
-            for r_, cost in zip(rows, costs):
-                k = int(np.argmin(cost))
-                s = float(grid[k])
-                if 0 < k < grid.size - 1:
-                    a, b, c = (float(v) for v in cost[k - 1:k + 2])
-                    den = a - 2 * b + c
-                    if den > 0:
-                        s += min(max(0.5 * (a - c) / den, -0.5), 0.5) * step
-                shifts[r_] = s
+        else:
+            grid = costs = None
+        shifts = []
+        for r_ in range(coef.shape[0]):
+            if costs is None:
+                g_r, fc = fine[r_]
+                Dr = coef[r_] - fc
+                cost = np.sum((Dr @ G) * Dr, axis=1)
+            else:
+                g_r, cost = grid[r_], costs[r_]
+            k = int(np.argmin(cost))
+            s = float(g_r[k])
+            if 0 < k < g_r.size - 1:
+                a, b, c = cost[k - 1:k + 2].tolist()
+                den = a - 2 * b + c
+                if den > 0:
+                    s += min(max(0.5 * (a - c) / den, -0.5), 0.5) * step
+            shifts.append(s)
         return [d - s for s in shifts], shifts, gei
 
     def _alignment(self, YC):
@@ -212,8 +220,9 @@ class DelayMetrics:
         L = i1 - i0
         ms = np.arange(lo_m, hi_m + 1)
         TG = YC[:, i0:i1]
-        # window j of W is yy[i0 - ms[j] : i1 - ms[j]] (ms ascending: the windows run backwards)
-        W = np.lib.stride_tricks.sliding_window_view(yy[i0 - hi_m:i1 - lo_m], L)[::-1]
+        # window j of W is yy[i0 - ms[j] : i1 - ms[j]] (ms ascending: the windows run
+        # backwards); copied, so that the product below runs in BLAS, not numpy's loop
+        W = np.ascontiguousarray(_windows(yy[i0 - hi_m:i1 - lo_m], L)[::-1])
         sq = np.concatenate(([0.0], np.cumsum(yy * yy)))
         st = i0 - ms
         energy = sq[st + L] - sq[st]
@@ -238,12 +247,16 @@ class DelayMetrics:
         c = self.ctx.spline.c
         mm = np.concatenate([m0s - 1, m0s])
         rows = np.concatenate([np.arange(P_), np.arange(P_)])
-        J = (i0 - mm - 1)[:, None] + np.arange(L)[None, :]
+        # interval j = i - m - 1 of sample i: row m's coefficients are the slice from
+        # i0 - m - 1 of each power's (windowed) coefficients
+        j0 = i0 - mm - 1
         Bs = np.empty((mm.size, 4, L))
-        Bs[:, 0] = TG[rows] - c[3][J]
-        Bs[:, 1] = -c[2][J]
-        Bs[:, 2] = -c[1][J]
-        Bs[:, 3] = -c[0][J]
+        for p_, row in ((0, 3), (1, 2), (2, 1), (3, 0)):
+            cw = _windows(c[row], L)[j0]
+            if p_ == 0:
+                np.subtract(TG[rows], cw, out=Bs[:, 0])
+            else:
+                np.negative(cw, out=Bs[:, p_])
         Gs = Bs @ Bs.transpose(0, 2, 1)
         us, vs = _spline_minima(Gs)
         for h in range(2):
@@ -286,6 +299,14 @@ class DelayMetrics:
         coh = np.nan_to_num(coh, nan=0.0)
         return [M.FrequencyError(f_hz=wr.f, gain=gain[i], phase_deg=phase[i], coherence=coh[i])
                 for i in range(C.shape[0])]
+
+
+def _windows(x, L):
+    """The read-only ``(x.size - L + 1, L)`` view of every window of length L of the
+    contiguous 1-D ``x`` (``sliding_window_view`` without its checks' cost)."""
+    x = np.ascontiguousarray(x)
+    return np.lib.stride_tricks.as_strided(x, shape=(x.size - L + 1, L), strides=(x.itemsize, x.itemsize),
+                                           writeable=False)
 
 
 def _density_rows(X, Y, nper):

@@ -212,7 +212,10 @@ def _statespace(frame_s, n, run, options):
             opts[k] = options[k]
     fn = getattr(ss, "reference_model_predictor", None)
     if fn is not None:
-        # accepts a RefModel, a library name or a JSON file (delaycomp.refmodels.load)
+        # accepts a RefModel, a library name or a JSON file (delaycomp.refmodels.load);
+        # a name or file is designed once per (model, frame, delay) and process
+        if fn is ss.reference_model_predictor:
+            from .designmemo import reference_model_predictor as fn
         return fn(ref, td, frame_s=frame_s, **opts).to_filter()
     raise PredictorUnavailable("state-space predictor: delaycomp.statespace has no reference-model design function")
 
