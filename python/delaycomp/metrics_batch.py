@@ -6,12 +6,13 @@ gain and phase errors).
 
 The per-prediction functions of :mod:`delaycomp.metrics` stay the public API and the
 reference; this module repeats their arithmetic over rows so that each numpy call's fixed
-cost (2-20 us) is paid once per delay instead of once per prediction. Where the batched
-form runs the same IEEE operations in the same order as the reference (elementwise
-arithmetic, per-row BLAS calls, reductions along the same axis), the results are the same
-bit for bit; the smooth-fit shift solves its window least squares with all rows as
-right-hand sides of one product (a matrix-matrix instead of a matrix-vector BLAS call),
-which rounds differently: ``tests/test_metrics_batch.py`` states the tolerances.
+cost (2-20 us) is paid once per delay instead of once per prediction. Every metric is the
+reference's, bit for bit: the batched forms run the same IEEE operations in the same order
+(elementwise arithmetic over rows; reductions as 2-D arrays whose rows are the reference's
+vectors; matrix-matrix products whose rows are the reference's products), and where
+OpenBLAS rounds a row with its place in the call or the buffer's alignment (its
+matrix-vector kernel) the call stays one per row, on a fresh array where the reference
+has one (``tests/test_metrics_batch.py`` checks every field on real and synthetic runs).
 
 Rows whose prediction has a non-finite sample, and every row of a run whose ``y`` has one,
 take the reference functions (their handling of missing samples is theirs), so their
@@ -155,32 +156,18 @@ class DelayMetrics:
         index) per row."""
         ctx, n, w0, T = self.ctx, self.n, self.w0, self.T
         wb = ctx.window_basis(w0)
-        Y = YC[:, w0:].T  # (m, P): the rows as right-hand sides
-        B = wb.B
-        if wb._cho is None:
-            coef = np.linalg.lstsq(B, Y, rcond=None)[0]
-        else:
-            from scipy.linalg import cho_solve
-
-            coef = cho_solve(wb._cho, B.T @ Y, check_finite=False)
-            R = Y - B @ coef
-            coef = coef + cho_solve(wb._cho, B.T @ R, check_finite=False)
-        R = Y - B @ coef
-        gei = [float(g) for g in np.einsum("ij,ij->j", R, R)]
-        coef = np.ascontiguousarray(coef.T)  # (P, n_coef)
+        coef, gei = _window_lstsq_rows(wb, YC[:, w0:])
         d = float(n * T)
         m = 5 * T
         step = 0.1 * T
         grids = wb.shift_grids(ctx.fit, -d - m, 2 * d + m, step)
         G = wb.G
-        Dc = coef[:, None, :] - grids.coarse_coef[None, :, :]
-        kcs = np.argmin(np.sum((Dc @ G) * Dc, axis=2), axis=1)
+        kcs = np.argmin(_grid_costs(coef, grids.coarse_coef[None, :, :], G), axis=1)
         fine = [grids.fine(int(kc)) for kc in kcs]
         if len({g.size for g, _ in fine}) == 1:
             # every row's fine grid has the same length (the usual case): one stacked product
             grid = np.stack([g for g, _ in fine])
-            Df = coef[:, None, :] - np.stack([fc for _, fc in fine])
-            costs = np.sum((Df @ G) * Df, axis=2)
+            costs = _grid_costs(coef, np.stack([fc for _, fc in fine]), G)
         else:
             grid = costs = None
         shifts = []
@@ -299,6 +286,51 @@ class DelayMetrics:
         coh = np.nan_to_num(coh, nan=0.0)
         return [M.FrequencyError(f_hz=wr.f, gain=gain[i], phase_deg=phase[i], coherence=coh[i])
                 for i in range(C.shape[0])]
+
+
+def _window_lstsq_rows(wb, Y):
+    """:meth:`metrics._WindowBasis.lstsq` of each row of ``Y`` (``(P, m)``): the same BLAS
+    and LAPACK calls per row (a matrix-vector product per right-hand side; a product with
+    all rows at once would round differently), the fixed costs of scipy's wrappers left
+    out (LAPACK ``potrs`` called directly, as ``cho_solve`` calls it). Returns the
+    coefficients ``(P, n_coef)`` and the residual sums of squares."""
+    B = wb.B
+    coefs, gei = [], []
+    if wb._cho is None:
+        for y in Y:
+            coef = np.linalg.lstsq(B, y, rcond=None)[0]
+            r = y - B @ coef
+            coefs.append(coef)
+            gei.append(float(r @ r))
+        return np.array(coefs), gei
+    from scipy.linalg import lapack
+
+    c, lower = wb._cho
+    potrs = lapack.get_lapack_funcs(("potrs",), (c,))[0]
+    Bt = B.T
+    for y in Y:
+        coef, info = potrs(c, Bt @ y, lower=lower)
+        r = y - B @ coef
+        corr, info2 = potrs(c, Bt @ r, lower=lower)
+        if info or info2:
+            raise M.DataError(f"potrs failed (info {info or info2})")
+        coef = coef + corr
+        r = y - B @ coef
+        coefs.append(coef)
+        gei.append(float(r @ r))
+    return np.array(coefs), gei
+
+
+def _grid_costs(coef, shifted, G):
+    """``(c_p - c(s))^T G (c_p - c(s))`` for each row p of ``coef`` and each shifted
+    coefficient vector of ``shifted`` (``(1 or P, S, n_coef)``), as :func:`metrics.fit_shift`
+    computes them for one row: the differences of all rows as one 2-D array, its product
+    with G and the row sums (one matrix-matrix product and one 2-D reduction give each row
+    the reference's bits). Returns ``(P, S)``."""
+    D = coef[:, None, :] - shifted
+    P_, S, nc = D.shape
+    D2 = D.reshape(P_ * S, nc)
+    return np.sum((D2 @ G) * D2, axis=1).reshape(P_, S)
 
 
 def _windows(x, L):
