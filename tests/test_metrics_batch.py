@@ -73,7 +73,7 @@ def _compare_delays(run, delays, spectra=True):
 
 @needs_tracking
 def test_batch_equals_reference_on_tracking_runs():
-    runs = [read_run(f).slice(0.0, 15.0) for f in TRACKING[:2]]
+    runs = [read_run(f) for f in TRACKING[:2]]  # whole 45-s runs: 9 Welch segments per row
     for r in runs:
         _compare_delays(r, (3, 12))
 
@@ -209,3 +209,16 @@ def test_state_space_design_memo():
     # a model given as an object is designed afresh each time
     e = designmemo.reference_model_predictor(([1.0], [1.0, 1.0, 0.0]), 0.1, T)
     assert designmemo.reference_model_predictor(([1.0], [1.0, 1.0, 0.0]), 0.1, T) is not e
+
+
+def test_batch_equals_reference_on_noisy_predictions():
+    """Rows of white noise around y (many Welch segments, no smoothness to hide rounding)."""
+    run = _synthetic(8, 40.0)
+    ctx = RunContext(run)
+    rng = np.random.default_rng(8)
+    ys = [run.y + s * rng.normal(size=run.n) for s in (1e-3, 1e-2, 0.1, 1.0, 3.0)]
+    for n in (5, 10):
+        w0 = warmup_frames(n, T)
+        dm = MB.DelayMetrics(ctx, n, w0, 2.5)
+        for i, (y_p, b) in enumerate(zip(ys, MB.delay_metrics(ctx, n, w0, ys, spectra=True))):
+            _assert_same(dm.reference(y_p, True), b, (n, i))
