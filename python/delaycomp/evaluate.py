@@ -86,7 +86,9 @@ def predict(run, predictor, delay_frames, options=None, warmup=None, signals=Non
     """The causal prediction ``y_p`` of ``run.y`` by ``predictor`` for a delay
     of ``delay_frames``: the filter is run sample by sample in batch
     (``Filter.process``), so ``y_p[k]`` uses samples up to k only (except the
-    non-causal oracles, which are fitted on the whole run).
+    non-causal oracles, which are fitted on the whole run). A registry predictor whose
+    design does not depend on the run is built once per thread and reset before each
+    record (:mod:`delaycomp.filterpool`).
 
     Parameters
     ----------
@@ -220,6 +222,10 @@ def evaluate_run(run, predictors=None, delays_frames=(3, 6, 12, 17), warmup_s=No
     - ``effective_prediction_align_ms``: least-squares time alignment;
     - ``spike_count``, ``spike_events``, ``max_spike_ratio``: Eq. (4.1) on
       ``y_p`` with ``mu = spike_mu``.
+
+    A delay's predictions are scored together (:func:`delaycomp.metrics_batch.delay_metrics`:
+    the same numbers as the per-prediction functions of :mod:`delaycomp.metrics`, bit for
+    bit, at a fraction of their fixed cost).
 
     Predictors that cannot be built for this run (missing implementation or
     signal) give a record with NaN metrics and the reason in ``error``.
