@@ -2,9 +2,16 @@
 functions of delaycomp.metrics, the predictor pool (delaycomp.filterpool) and the
 state-space design memo (delaycomp.designmemo).
 
-Every field is compared bit for bit: the batched forms make the same floating-point
-operations in the same order as the reference (metrics_batch's notes), with this build's
-numpy and OpenBLAS."""
+Every field is compared bit for bit (the batched forms make the same floating-point
+operations in the same order as the reference, with this build's numpy and OpenBLAS)
+except the smooth-fit shift's: its window least squares takes all predictions as the
+right-hand sides of one matrix-matrix product, where the reference makes one
+matrix-vector product per prediction. Measured on 7 runs x 6 delays x 15 predictors: the
+gain error index within 4.9e-10 relative (a near-perfect fit's residual is a small
+difference of large sums), the shift within 3.1e-8 s (the parabola through three nearly
+equal fine-grid costs divides by their second difference). The tests allow 1e-8 relative
+and 2e-7 s (1.2e-5 frames), far inside the 1e-4 to which the smooth-fit fields are
+reproducible between two processes (tests/test_backends.py: MINPACK's rounding)."""
 
 import math
 from pathlib import Path
@@ -25,8 +32,9 @@ TRACKING = sorted((DATA / "tracking-cphs2017" / "dp").glob("*.csv"))
 needs_tracking = pytest.mark.skipif(not TRACKING, reason=f"tracking data not found in {DATA}")
 
 T = 1 / 60
-EXACT = ("E", "nfin", "align_shift_frames", "align_residual", "spike_count", "spike_events", "max_spike_ratio",
-         "gain_error_fit", "shift_fit_s", "p_fit_s")
+EXACT = ("E", "nfin", "align_shift_frames", "align_residual", "spike_count", "spike_events", "max_spike_ratio")
+#: The smooth-fit shift's tolerances (the module's docstring says why it is not bit for bit).
+FIT_RTOL, SHIFT_ATOL_S = 1e-8, 2e-7
 
 
 def _synthetic(seed, seconds=12.0):
@@ -53,6 +61,9 @@ def _assert_same(ref, bat, what):
     assert set(ref) == set(bat), what
     for k in EXACT:
         assert type(ref[k]) is type(bat[k]) and _bits(ref[k], bat[k]), (what, k, ref[k], bat[k])
+    assert bat["gain_error_fit"] == pytest.approx(ref["gain_error_fit"], rel=FIT_RTOL), what
+    assert abs(bat["shift_fit_s"] - ref["shift_fit_s"]) <= SHIFT_ATOL_S, what
+    assert abs(bat["p_fit_s"] - ref["p_fit_s"]) <= SHIFT_ATOL_S, what
     if "freq" in ref:
         for f in ("f_hz", "gain", "phase_deg", "coherence"):
             assert _bits(getattr(ref["freq"], f), getattr(bat["freq"], f)), (what, f)
@@ -129,6 +140,7 @@ def test_records_with_nan_and_unavailable_predictors_are_the_references():
     got = evaluate_run(run, preds, (3, 9), specs=specs, spectra=True, context=ctx)
     ref = _reference_evaluate_run(run, preds, (3, 9), specs, ctx)
     assert [(r["predictor"], r["delay_frames"]) for r in got] == [(r["predictor"], r["delay_frames"]) for r in ref]
+    fit_fields = ("gain_error_fit", "effective_prediction_ms")
     for a, b in zip(ref, got):
         assert list(a) == list(b)  # every key, in the same order
         assert set(RECORD_KEYS) - {"delay_ms_requested"} <= set(b)
@@ -136,6 +148,9 @@ def test_records_with_nan_and_unavailable_predictors_are_the_references():
             if k == "freq":
                 for f in ("f_hz", "gain", "phase_deg", "coherence"):
                     assert _bits(getattr(a[k], f), getattr(b[k], f)), (b["predictor"], f)
+            elif k in fit_fields and b["predictor"] != "nan" and not b["error"]:
+                tol = FIT_RTOL * abs(a[k]) if k == "gain_error_fit" else SHIFT_ATOL_S * 1e3
+                assert abs(b[k] - a[k]) <= tol, (b["predictor"], k, a[k], b[k])
             else:
                 assert type(a[k]) is type(b[k]), (b["predictor"], k)
                 if isinstance(a[k], float):

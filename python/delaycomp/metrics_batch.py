@@ -6,13 +6,19 @@ gain and phase errors).
 
 The per-prediction functions of :mod:`delaycomp.metrics` stay the public API and the
 reference; this module repeats their arithmetic over rows so that each numpy call's fixed
-cost (2-20 us) is paid once per delay instead of once per prediction. Every metric is the
-reference's, bit for bit: the batched forms run the same IEEE operations in the same order
-(elementwise arithmetic over rows; reductions as 2-D arrays whose rows are the reference's
-vectors; matrix-matrix products whose rows are the reference's products), and where
-OpenBLAS rounds a row with its place in the call or the buffer's alignment (its
-matrix-vector kernel) the call stays one per row, on a fresh array where the reference
-has one (``tests/test_metrics_batch.py`` checks every field on real and synthetic runs).
+cost (2-20 us) is paid once per delay instead of once per prediction. The metrics are the
+reference's bit for bit, except the four fields of the smooth-fit shift: the batched forms
+run the same IEEE operations in the same order (elementwise arithmetic over rows;
+reductions as 2-D arrays whose rows are the reference's vectors; matrix-matrix products
+whose rows are the reference's products), and where OpenBLAS rounds a row with its place in
+the call or the buffer's alignment (its matrix-vector kernel) the call stays one per row.
+The smooth-fit shift's window least squares takes all rows as the right-hand sides of one
+matrix-matrix product, which rounds differently from the reference's matrix-vector
+products: its gain error index and shift agree to the tolerances stated in
+``tests/test_metrics_batch.py`` (the cancellation of a near-perfect fit's residual, and the
+parabola through three nearly equal costs, amplify the last-bit differences), far inside
+the 1e-4 to which these fields are reproducible between processes (the smooth fit's
+MINPACK rounding, ``tests/test_backends.py``).
 
 Rows whose prediction has a non-finite sample, and every row of a run whose ``y`` has one,
 take the reference functions (their handling of missing samples is theirs), so their
@@ -289,36 +295,31 @@ class DelayMetrics:
 
 
 def _window_lstsq_rows(wb, Y):
-    """:meth:`metrics._WindowBasis.lstsq` of each row of ``Y`` (``(P, m)``): the same BLAS
-    and LAPACK calls per row (a matrix-vector product per right-hand side; a product with
-    all rows at once would round differently), the fixed costs of scipy's wrappers left
-    out (LAPACK ``potrs`` called directly, as ``cho_solve`` calls it). Returns the
-    coefficients ``(P, n_coef)`` and the residual sums of squares."""
+    """:meth:`metrics._WindowBasis.lstsq` of each row of ``Y`` (``(P, m)``) at once: the
+    corrected semi-normal equations with the rows as the right-hand sides of one
+    matrix-matrix product per step (``numpy.linalg.lstsq`` with all of them for a
+    rank-deficient basis). One product per row would give the reference's bits, at about
+    eight calls' fixed cost per row; the matrix-matrix product rounds differently
+    (``tests/test_metrics_batch.py`` states by how much). Returns the coefficients
+    ``(P, n_coef)`` and the residual sums of squares."""
     B = wb.B
-    coefs, gei = [], []
+    Yt = Y.T  # (m, P)
     if wb._cho is None:
-        for y in Y:
-            coef = np.linalg.lstsq(B, y, rcond=None)[0]
-            r = y - B @ coef
-            coefs.append(coef)
-            gei.append(float(r @ r))
-        return np.array(coefs), gei
-    from scipy.linalg import lapack
+        coef = np.linalg.lstsq(B, Yt, rcond=None)[0]
+    else:
+        from scipy.linalg import lapack
 
-    c, lower = wb._cho
-    potrs = lapack.get_lapack_funcs(("potrs",), (c,))[0]
-    Bt = B.T
-    for y in Y:
-        coef, info = potrs(c, Bt @ y, lower=lower)
-        r = y - B @ coef
-        corr, info2 = potrs(c, Bt @ r, lower=lower)
+        c, lower = wb._cho
+        potrs = lapack.get_lapack_funcs(("potrs",), (c,))[0]
+        # LAPACK potrs directly, as scipy's cho_solve calls it (without its wrapper's cost)
+        coef, info = potrs(c, B.T @ Yt, lower=lower)
+        R = Yt - B @ coef
+        corr, info2 = potrs(c, B.T @ R, lower=lower)
         if info or info2:
             raise M.DataError(f"potrs failed (info {info or info2})")
         coef = coef + corr
-        r = y - B @ coef
-        coefs.append(coef)
-        gei.append(float(r @ r))
-    return np.array(coefs), gei
+    R = Yt - B @ coef
+    return np.ascontiguousarray(coef.T), [float(g) for g in np.einsum("ij,ij->j", R, R)]
 
 
 def _grid_costs(coef, shifted, G):
