@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.optimize import least_squares, minimize_scalar
+from scipy.optimize import minimize_scalar
 
 from .errors import DataError, DesignError
 
@@ -221,11 +221,15 @@ def fit_smooth(t_s, x, n_sines=13, poly_order=4, refine=True, f_max_hz=None):
 
     The frequencies are found greedily (the highest peak of the zero-padded,
     Hann-windowed spectrum of the current residual, interpolated between bins,
-    then a linear least-squares refit of all terms), then refined jointly with
-    the amplitudes by nonlinear least squares (Levenberg-Marquardt with the
-    analytic Jacobian) when ``refine`` is true. Frequencies are kept at or
-    above 0.75 cycles per fitted span, where a sinusoid is no longer
-    distinguishable from the polynomial.
+    then a linear least-squares refit of all terms), then, when ``refine`` is
+    true, refined to the least-squares optimum with each frequency kept within
+    1/8 cycle per fitted span of its greedy value (and in its own cell between
+    its neighbours) by variable projection: damped Newton steps on the
+    frequencies, the amplitudes the linear least-squares solution at every
+    step (:mod:`delaycomp.smoothfit`, which states the method, its sources and
+    its stopping rule; the result is the same bit for bit in every process and
+    thread). Frequencies are searched at or above 0.75 cycles per fitted span,
+    where a sinusoid is no longer distinguishable from the polynomial.
 
     Parameters
     ----------
@@ -254,58 +258,10 @@ def fit_smooth(t_s, x, n_sines=13, poly_order=4, refine=True, f_max_hz=None):
     n_coef = poly_order + 1 + 2 * n_sines
     if t.size < 2 * n_coef:
         raise DataError(f"fit_smooth needs at least {2 * n_coef} finite samples, got {t.size}")
-    frame_s = float(np.median(np.diff(t)))
-    t_mid = 0.5 * (t[0] + t[-1])
-    t_half = max(0.5 * (t[-1] - t[0]), frame_s)
-    span = t[-1] - t[0]
-    f_lo = 0.75 / span
-    f_hi = 0.4 / frame_s if f_max_hz is None else float(f_max_hz)
-    min_sep = 0.5 / span
-    freqs = []
-    B = _basis(t, np.zeros(0), poly_order, t_mid, t_half)
-    c = np.linalg.lstsq(B, x, rcond=None)[0]
-    r = x - B @ c
-    for _ in range(int(n_sines)):
-        f = _peak_frequency_of(r, frame_s, 8, f_lo, f_hi, freqs, min_sep)
-        if f is None:
-            break
-        freqs.append(f)
-        B = _basis(t, 2 * np.pi * np.array(freqs), poly_order, t_mid, t_half)
-        c = np.linalg.lstsq(B, x, rcond=None)[0]
-        r = x - B @ c
-    w = 2 * np.pi * np.array(freqs)
-    q = poly_order + 1
-    if refine and w.size:
-        tp = t - t_mid
-        # MINPACK asks for the Jacobian at the point it has just evaluated: the basis
-        # (its sines and cosines, most of the cost) is kept from that evaluation. The
-        # values are those of a fresh computation, so the iterates are unchanged.
-        last = {}
+    from . import smoothfit
 
-        def basis_at(ww):
-            key = ww.tobytes()
-            if last.get("key") != key:
-                last["key"] = key
-                last["B"] = _basis(t, ww, poly_order, t_mid, t_half)
-            return last["B"]
-
-        def resid(p):
-            return basis_at(p[:w.size]) @ p[w.size:] - x
-
-        def jac(p):
-            ww = p[:w.size]
-            cc = p[w.size:]
-            Bm = basis_at(ww)
-            a, b = cc[q::2], cc[q + 1::2]
-            # d/dw_k of a_k sin(w_k t') + b_k cos(w_k t'): the basis holds sin and cos(w t')
-            Jw = tp[:, None] * (a * Bm[:, q + 1::2] - b * Bm[:, q::2])
-            return np.hstack([Jw, Bm])
-
-        sol = least_squares(resid, np.concatenate([w, c]), jac=jac, method="lm", max_nfev=30, xtol=1e-10)
-        w2 = sol.x[:w.size]
-        if np.all(np.isfinite(sol.x)) and np.all(w2 > 2 * np.pi * f_lo * 0.5) and sol.cost <= 0.5 * float(r @ r):
-            w, c = w2, sol.x[w.size:]
-            r = -sol.fun
+    fit = smoothfit.fit(t, x, n_sines=int(n_sines), poly_order=int(poly_order), refine=refine, f_max_hz=f_max_hz)
+    w, c, r, t_mid, t_half = fit["w_rad_s"], fit["coef"], fit["residual"], fit["t_mid_s"], fit["t_half_s"]
     var = float(np.var(x))
     res_ss = float(r @ r)
     return SmoothFit(
