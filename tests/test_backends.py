@@ -60,20 +60,13 @@ def _same(a, b):
     return type(a) is type(b) and a == b
 
 
-#: Fields derived from the smooth fit, whose Levenberg-Marquardt refine (scipy's MINPACK)
-#: rounds with the heap alignment of its temporaries: not reproducible bit for bit even in
-#: one process (delaycomp.backends' notes); every other field must be.
-FIT_FIELDS = ("fit_floor", "fit_r2", "gain_error_fit", "effective_prediction_ms")
-
-
-def _assert_records_identical(ra, rb, fit_rtol=1e-4):
+def _assert_records_identical(ra, rb):
+    """Every field of every record the same bit for bit (the smooth-fit fields included:
+    delaycomp.smoothfit's fit does not depend on the process or thread it runs in)."""
     assert len(ra) == len(rb) > 0
     for x, y in zip(ra, rb):
         assert set(x) == set(y)
         for k in x:
-            if k in FIT_FIELDS and isinstance(x[k], float) and x[k] == x[k]:
-                assert y[k] == pytest.approx(x[k], rel=fit_rtol, abs=1e-12), (k, x["run"], x["predictor"])
-                continue
             assert _same(x[k], y[k]), (k, x[k], y[k], x["run"], x["predictor"], x["delay_frames"])
 
 
@@ -258,7 +251,7 @@ def test_records_parquet_holds_the_records(dask_eval):
         r["causal"] = bool(r["causal"])
     want = [{k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in r.items()} for r in ev.records]
     # the round trip through Parquet is exact, every field
-    _assert_records_identical(want, back, fit_rtol=0.0)
+    _assert_records_identical(want, back)
     # the tables from the dataset, moments combined part by part, against pandas on all records
     s_mem = ev.summary()
     s_disk, unavailable, poor = recordstore.scan(d, predictors=ev.predictors, batch_files=2)
