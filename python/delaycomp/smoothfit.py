@@ -1,6 +1,7 @@
 """The smooth fit of Sec. 5.1 (a polynomial plus sinusoids of free frequency) by variable
-projection: faster than the old MINPACK refine, converged, and the same bits in every
-process and thread.
+projection: faster than the old MINPACK refine, converged (or stopped by a fixed evaluation
+cap: 5 of the 30 tracking runs, within 4.2e-3 of the optimum's cost), and the same bits in
+every process and thread.
 
 The model ``f(t) = sum_j p_j tau^j + sum_k [a_k sin(w_k t') + b_k cos(w_k t')]`` is linear
 in its ``q + 2m`` amplitudes and nonlinear only in its ``m`` frequencies. For given
