@@ -318,19 +318,36 @@ def _free_port():
     return p
 
 
+def _wait_for_stats(path, done, timeout_s=60.0):
+    """The bridge's --stats-json (rewritten every second, atomically) once ``done(stats)``
+    holds, or None after ``timeout_s``: the test waits for what the bridge has done, not a
+    fixed time (which a loaded machine overruns)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            s = json.loads(path.read_text())
+        except (OSError, ValueError):
+            s = None
+        if s is not None and done(s):
+            return s
+        time.sleep(0.05)
+    return None
+
+
 def test_cli_sigterm_prints_final_stats_and_says_what_happened(tmp_path):
     rx = _receiver()
     listen = _free_port()
     stats = tmp_path / "stats.json"
+    # --duration far beyond the test: the bridge must be stopped by the signal, not by itself
     p = _cli("--listen", f"127.0.0.1:{listen}", "--forward", f"127.0.0.1:{rx.getsockname()[1]}", "--predictor",
              "mcfarland", "--delay-ms", "100", "--frame-ms", "16.667", "--stats-json", str(stats), "--json",
-             "--duration", "20")
+             "--duration", "600")
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         n_got = 0
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 120  # start-up under load: generous, and asserted below
         k = 1
-        while n_got < 20 and time.monotonic() < deadline:  # until the bridge is up and forwarding
+        while n_got < 20 and time.monotonic() < deadline and p.poll() is None:  # until up and forwarding
             tx.sendto(_pk(k), ("127.0.0.1", listen))
             k += 1
             try:
@@ -339,14 +356,20 @@ def test_cli_sigterm_prints_final_stats_and_says_what_happened(tmp_path):
                 n_got += 1
             except socket.timeout:
                 pass
+        assert n_got == 20, f"the bridge forwarded {n_got} packets before the deadline (exit {p.poll()})"
         tx.sendto(struct.pack(">I", 25) + bytes(548), ("127.0.0.1", listen))
         tx.sendto(_pk(0), ("127.0.0.1", listen))  # restart
-        time.sleep(0.4)
+        # the stats file is written after the notes of the same poll: once it shows both events,
+        # the bridge has printed them and installed its signal handler
+        seen = _wait_for_stats(stats, lambda s: s["dropped"]["wrong_version"] >= 1 and s["restarts"] >= 1)
+        assert seen is not None, "the bridge did not count the version-25 packet and the restart within 60 s"
+        assert p.poll() is None, "the bridge stopped before the signal"
         p.send_signal(signal.SIGTERM)
-        out, err = p.communicate(timeout=10)
+        out, err = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
             p.kill()
+            p.communicate()
         tx.close()
         rx.close()
     assert p.returncode == 0, err
