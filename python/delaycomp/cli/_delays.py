@@ -61,3 +61,42 @@ def check_delays(runs, delays, in_frames=False, warmup_s=None, command="evaluate
                   f"window shorter than {MIN_WINDOW_DELAYS} delays (shortest: {r.name}, {window * r.frame_s:.3g} s "
                   f"after the warm-up for a {n * r.frame_s:.3g}-s delay); the metrics there are unreliable",
                   file=sys.stderr)
+
+
+#: A transport delay of the visual channel beyond this (ms) draws a warning from ``simulate``:
+#: simulators' visual delays are 50-300 ms (the report's offline delays 96-282 ms, the VMS's
+#: measured 90 ms), and at 400 ms the report's own roll loop (Eq. 2.10-2.11) is already
+#: unstable (Fig. 2.4; its maximal tolerable delay is 344 ms, Sec. 2.2). Longer delays are
+#: flown as asked, but are more likely a mistake (seconds typed as ms) than an experiment.
+PLAUSIBLE_VISUAL_DELAY_MS = 500.0
+#: ``simulate`` refuses a loop delay longer than this share of the run: the display would
+#: show the pilot no response to his inputs for most of the run.
+MAX_LOOP_DELAY_SHARE = 0.5
+
+
+def check_loop_delay(delay_frames, frame_s, run_s, command="simulate", option="--delay-ms"):
+    """UsageError for a visual delay in the loop that leaves less than half the run
+    showing the pilot any response (:data:`MAX_LOOP_DELAY_SHARE`); a warning on
+    stderr for one beyond :data:`PLAUSIBLE_VISUAL_DELAY_MS`.
+
+    Parameters
+    ----------
+    delay_frames : int
+        The delay after rounding to whole frames.
+    frame_s : float
+        The simulation frame, s.
+    run_s : float
+        The run's length, s.
+    command, option : str
+        For the messages.
+    """
+    delay_ms = delay_frames * frame_s * 1e3
+    run_frames = int(round(run_s / frame_s))
+    if delay_frames > MAX_LOOP_DELAY_SHARE * run_frames:
+        raise UsageError(f"{option} {delay_ms:g}: the delay ({delay_frames} frames) is more than half of the "
+                         f"{run_s:g}-s run ({run_frames} frames): the pilot would see no response to the inputs "
+                         f"for most of it; give a shorter delay or a longer --duration-s")
+    if round(delay_ms, 6) > PLAUSIBLE_VISUAL_DELAY_MS:  # 30 frames of 1/60 s are 500 ms, not 500 + 1e-13
+        print(f"delaycomp {command}: warning: {option} {delay_ms:g}: longer than any plausible visual transport "
+              f"delay (simulators have 50-300 ms; the report's roll loop is unstable from about 350 ms); "
+              f"flown as asked", file=sys.stderr)

@@ -167,6 +167,10 @@ def _run(args):
 
     check_output_dir(args.output, "-o")
     n = int(round(args.delay_ms / 1e3 / setup.frame_s))
+    from ..sim.tasks import make_task
+    from ._delays import check_loop_delay
+
+    check_loop_delay(n, setup.frame_s, make_task(args.task, duration_s=args.duration).duration_s)
     prepared = prepare(setup)
     seeds = [args.seed + i for i in range(args.runs)]
     with progress_bar("simulating", len(seeds), enabled=not args.json) as bar:
