@@ -35,6 +35,7 @@ import tempfile
 import threading
 import time
 import tracemalloc
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +67,22 @@ def recording(seed, seconds):
         y[k] = y[k - 1] + T * dy[k - 1]
     return Run(t, y, dy, u - dy, u, frame_s=T, name=f"scale-{seed:05d}",
                meta={"source": f"scale-{seed:05d}", "reference_model": "cphs2017-plant"})
+
+
+@dataclass(frozen=True)
+class ScaleRecording:
+    """The run source of recording ``seed`` (:mod:`delaycomp.runsource`): the task makes the
+    run in the worker, so the client holds about 100 bytes per recording instead of the run."""
+
+    seed: int
+    seconds: float
+
+    @property
+    def name(self):
+        return f"scale-{self.seed:05d}"
+
+    def load(self):
+        return recording(self.seed, self.seconds)
 
 
 def rss_mb():

@@ -371,8 +371,27 @@ def _plugin(initializer):
     return InitPlugin(initializer)
 
 
+#: Messages each of Dask's batched streams keeps for debugging (``distributed.admin.low-level-log-length``,
+#: default 1000) in the clients and LocalClusters started here. Each kept message holds its task's
+#: arguments (a run shipped with its task: 24-100 kB), so the default makes the client grow with the
+#: sweep's first 1000 tasks per stream (measured: about 50 kB per task, scripts/scale_run.py);
+#: docs/distributed.md, "Flat client memory".
+MESSAGE_LOG_LENGTH = 100
+
+
 def _client(spec):
-    """A Client for ``spec`` and what to close afterwards (in order)."""
+    """A Client for ``spec`` and what to close afterwards (in order); the Client and the
+    LocalCluster started here keep :data:`MESSAGE_LOG_LENGTH` messages per stream."""
+    _import_distributed()
+    import dask
+
+    # read when the streams are made (the client's, the scheduler's per worker, the workers'),
+    # i.e. while connecting and starting the cluster, within this block
+    with dask.config.set({"distributed.admin.low-level-log-length": MESSAGE_LOG_LENGTH}):
+        return _connect(spec)
+
+
+def _connect(spec):
     distributed = _import_distributed()
     if spec.kind == "local":
         import logging

@@ -319,10 +319,30 @@ def _worker_init():
     warnings.simplefilter("ignore")
 
 
-def _unit(run, predictors, delays, warmup_s, options, spike_mu, spectra, specs=None):
+def _run_delays(run, delays_frames, delays_ms):
+    """The delays (frames) evaluated on ``run`` and ``{frames: ms asked}`` (empty when asked in frames)."""
+    if delays_frames is not None:
+        return tuple(int(d) for d in delays_frames), {}
+    requested = {}
+    for d in delays_ms:
+        requested.setdefault(delay_frames_from_ms(d, run.frame_s), float(d))
+    return tuple(sorted(requested)), requested
+
+
+def _unit(item, predictors, delays_frames, delays_ms, warmup_s, options, spike_mu, spectra, specs=None):
+    """One task of :func:`evaluate`: load the run (a source is loaded here, in the worker:
+    the client never holds its arrays), evaluate it; returns ``(records, delays)``."""
+    from .runsource import load_run
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return evaluate_run(run, predictors, delays, warmup_s, options, spike_mu, spectra=spectra, specs=specs)
+        run = load_run(item)
+        delays, requested = _run_delays(run, delays_frames, delays_ms)
+        records = evaluate_run(run, predictors, delays, warmup_s, options, spike_mu, spectra=spectra, specs=specs)
+    for rec in records:
+        # what was asked before the snapping to whole frames (None when asked in frames)
+        rec["delay_ms_requested"] = requested.get(rec["delay_frames"])
+    return records, delays
 
 
 @dataclass(frozen=True, eq=False)
@@ -422,7 +442,12 @@ def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s
 
     Parameters
     ----------
-    runs : sequence of Run
+    runs : sequence of Run or run source
+        The runs, or sources (:mod:`delaycomp.runsource`: e.g. a
+        :class:`~delaycomp.runsource.RunFile`, anything with ``name`` and
+        ``load()``) loaded by each task in its worker, so that the client holds
+        no run's arrays (with ``keep_records=False`` its memory stays flat
+        whatever the number of runs; docs/distributed.md).
     predictors : sequence of str, optional
         Registry names (default: all).
     delays_frames : sequence of int, optional
@@ -485,7 +510,10 @@ def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s
     if (options or {}).get("reference_model") == "identified" and "state-space" in predictors:
         # held-out identification: each run is scored with a model that never saw it
         from .identify import heldout_reference_models
+        from .runsource import load_run
 
+        # the identification needs every run's data here: sources are loaded in this process
+        runs = [load_run(r) for r in runs]
         runs, run_options, identified = heldout_reference_models(runs, options, jobs=max(1, int(jobs)))
     specs = {}
     for path in designs:
@@ -494,18 +522,15 @@ def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s
             raise DesignError(f"two predictors named {s.name!r}: rename one design file")
         specs[s.name] = s
     predictors = predictors + tuple(specs)
-    requested = [{} for _ in runs]
+    # the snapping of ms to each run's whole frames is done by the task, where the run is
     if delays_frames is None:
         dms = DEFAULT_DELAYS_MS if delays_ms is None else tuple(delays_ms)
-        per_run = [tuple(sorted({delay_frames_from_ms(d, r.frame_s) for d in dms})) for r in runs]
-        for req, r in zip(requested, runs):
-            for d in dms:
-                req.setdefault(delay_frames_from_ms(d, r.frame_s), float(d))
     else:
+        dms = None
         for d in delays_frames:
             if int(d) != d or d < 1:
                 raise DesignError(f"delays_frames must be whole numbers >= 1, got {d!r}")
-        per_run = [tuple(int(d) for d in delays_frames)] * len(runs)
+        delays_frames = tuple(int(d) for d in delays_frames)
     jobs = max(1, int(jobs))
     if not keep_records and records_parquet is None:
         raise DesignError("keep_records=False needs records_parquet (the records would be lost)")
@@ -518,20 +543,24 @@ def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s
         from . import recordstore
 
         sink = recordstore.prepare_directory(records_parquet)
-    results = [None] * len(runs)
+    results = [()] * len(runs)
+    per_run = [()] * len(runs)
+    shared = {}  # one tuple of delays per distinct set: the client keeps a pointer per run
+    names = [r.name for r in runs]
     prog = _Progress(len(runs), progress)
-    args = [(r, predictors, d, warmup_s, o, spike_mu, spectra, specs) for r, d, o in zip(runs, per_run, run_options)]
+    args = [(r, predictors, delays_frames, dms, warmup_s, o, spike_mu, spectra, specs)
+            for r, o in zip(runs, run_options)]
     # the workers start (the pool forks) on entering run_tasks, before the progress bar starts its thread
-    with _single_thread_blas(), run_tasks(_unit, args, [r.name for r in runs], cluster=cluster, jobs=jobs,
+    with _single_thread_blas(), run_tasks(_unit, args, names, cluster=cluster, jobs=jobs,
                                           initializer=_worker_init) as tasks, prog:
-        for i, res in tasks:
-            for rec in res:
-                # what was asked before the snapping to whole frames (None when asked in frames)
-                rec["delay_ms_requested"] = requested[i].get(rec["delay_frames"])
+        for i, (res, delays) in tasks:
             if sink is not None:
                 recordstore.write_part(sink, i, res)
-            results[i] = res if keep_records else ()
-            prog.advance(runs[i].name)
+            if keep_records:
+                results[i] = res
+            per_run[i] = shared.setdefault(delays, delays)
+            del res
+            prog.advance(names[i])
     records = tuple(rec for res in results for rec in res)
     config = {
         "warmup_s": warmup_s,
@@ -542,7 +571,7 @@ def evaluate(runs, predictors=None, delays_frames=None, delays_ms=None, warmup_s
         "options": {k: v for k, v in (options or {}).items() if isinstance(v, (str, int, float, bool))},
         "predictor_options": {k: dict(v) for k, v in ((options or {}).get("predictors") or {}).items()},
         "designs": [str(p) for p in designs],
-        "runs": [r.name for r in runs],
+        "runs": names,
     }
     if identified is not None:
         config["identified"] = identified

@@ -61,9 +61,12 @@ def mapping_arg(items, option="--map"):
     return out or None
 
 
-def read_cli_runs(args, axis=None, command="evaluate"):
+def read_cli_runs(args, axis=None, command="evaluate", sources=False):
     """Read ``args.files`` with ``args.format``/``args.map`` (and ``axis``, default
-    ``args.axis``); the readers' warnings go to stderr once each, with a count."""
+    ``args.axis``); the readers' warnings go to stderr once each, with a count.
+    With ``sources``, each file is read once and only its description is kept
+    (:class:`delaycomp.runsource.RunFile`: name, frame, length), for a sweep
+    whose workers read the files themselves."""
     from ..readers import read_run
 
     mapping = mapping_arg(args.map)
@@ -72,7 +75,13 @@ def read_cli_runs(args, axis=None, command="evaluate"):
         warnings.simplefilter("always")
         kw = {} if axis is None else {"axis": axis}
         kw["time_unit"] = getattr(args, "time_unit", "auto")
-        runs = [read_run(f, format=args.format, mapping=mapping, **kw) for f in args.files]
+        if sources:
+            from ..runsource import RunFile
+
+            runs = [RunFile.probe(f, format=args.format, mapping=mapping, axis=axis, time_unit=kw["time_unit"])
+                    for f in args.files]
+        else:
+            runs = [read_run(f, format=args.format, mapping=mapping, **kw) for f in args.files]
     seen = Counter()
     first = {}
     for m in caught:

@@ -173,7 +173,10 @@ def _run(args):
     check_output_file(args.output, "-o")
     check_output_file(args.csv, "--csv")
     cluster = cluster_arg(args)
-    runs = read_cli_runs(args, command="evaluate")
+    keep = not args.records_parquet or bool(args.json or args.output or args.csv)
+    # records streamed and not kept: the workers read the files, the client keeps their descriptions only
+    flat = not keep and args.reference_model != "identified"
+    runs = read_cli_runs(args, command="evaluate", sources=flat)
     delays_ms = tuple(args.delays) if args.delays else DEFAULT_DELAYS_MS
     from ._delays import check_delays
 
@@ -184,7 +187,6 @@ def _run(args):
     options = predictor_options(args.config, args.option)
     if args.reference_model:
         options["reference_model"] = args.reference_model
-    keep = not args.records_parquet or bool(args.json or args.output or args.csv)
     if args.delay_frames is None:
         # the rounding to whole frames, shown for the first run's frame
         T = runs[0].frame_s
