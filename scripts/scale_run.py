@@ -22,8 +22,15 @@ peak of Python allocations by tracemalloc) and the load average before and
 after. The machine may be shared: the load is printed beside every figure, and
 the ratio of 1 to 2 workers is measured in the same run.
 
+The recordings of the sweep are run sources (:class:`ScaleRecording`): each task makes its
+recording in the worker, so the client holds no run (docs/distributed.md, "Flat client memory").
+``--memory 100,300,1000`` measures instead the client's peak RSS against the number of
+recordings on cheap tasks; ``--ship-runs`` does the same the old way (runs made in the client
+and shipped with their tasks, Dask's default message logs), for the comparison.
+
 Run: .venv/bin/python scripts/scale_run.py [--recordings 1000] [--duration-s 10]
      [--workers 2,1] [--compare 8]
+     .venv/bin/python scripts/scale_run.py --memory 100,300,1000,3000 --duration-s 3 [--ship-runs]
 """
 
 import argparse
@@ -130,27 +137,37 @@ def load():
     return "/".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def scale(runs, preds, workers, out_dir):
+def scale(items, preds, workers, out_dir, delays=DELAYS_FRAMES, message_log=None):
+    """One sweep of ``items`` (run sources, or runs made here) on a LocalCluster of ``workers``,
+    its Dask message logs ``message_log`` long (default: what delaycomp's backend sets)."""
     import logging
 
+    import dask
     import distributed
 
+    from delaycomp import backends
+
+    log = backends.MESSAGE_LOG_LENGTH if message_log is None else message_log
     t0 = time.perf_counter()
-    cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.WARNING)
-    client = distributed.Client(cluster)
+    with dask.config.set({"distributed.admin.low-level-log-length": log}):
+        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.WARNING)
+        client = distributed.Client(cluster)
     startup = time.perf_counter() - t0
     try:
-        # what the first Parquet write imports (pyarrow, pandas) is counted before the sweep
+        # what the first Parquet write imports (pyarrow, pandas) and what evaluate imports
+        # (the design modules) are counted before the sweep
         import pandas  # noqa: F401
         import pyarrow.parquet  # noqa: F401
+
+        from delaycomp import mcfarland, statespace  # noqa: F401
 
         load0 = load()
         rss0 = rss_mb()
         tracemalloc.start()
         with RssSampler() as rs:
             t1 = time.perf_counter()
-            ev = evaluate(runs, preds, delays_frames=DELAYS_FRAMES, cluster=client, progress=sys.stderr.isatty(),
+            ev = evaluate(items, preds, delays_frames=delays, cluster=client, progress=sys.stderr.isatty(),
                           records_parquet=out_dir, keep_records=False)
             wall = time.perf_counter() - t1
         _, py_peak = tracemalloc.get_traced_memory()
@@ -162,7 +179,7 @@ def scale(runs, preds, workers, out_dir):
     import pyarrow.parquet as pq
 
     n_rec = sum(pq.read_metadata(f).num_rows for f in files)
-    n_eval = len(runs) * len(DELAYS_FRAMES) * len(preds)
+    n_eval = len(items) * len(delays) * len(preds)
     assert n_rec == n_eval and ev.records == (), (n_rec, n_eval)
     size_mb = sum(f.stat().st_size for f in files) / 2**20
     return dict(workers=workers, startup_s=startup, wall_s=wall, eval_per_s=n_eval / wall, rss0_mb=rss0,
@@ -194,6 +211,34 @@ def compare(runs, preds):
     return ref, verdict
 
 
+def memory(counts, seconds, ship_runs):
+    """Client peak RSS against the number of recordings: cheap tasks (one delay, the ``none``
+    predictor, short recordings), so that what the client does per task dominates."""
+    from delaycomp.backends import MESSAGE_LOG_LENGTH
+
+    how = ("runs made in the client and shipped with their tasks, Dask's message logs 1000 (the old way)"
+           if ship_runs else f"run sources made in the workers (ScaleRecording), message logs {MESSAGE_LOG_LENGTH}")
+    print(f"client memory against recordings: LocalCluster(2), {seconds:g}-s recordings x 1 delay (3 frames) x "
+          f"'none'; {how}; "
+          f"load {load()}", flush=True)
+    print("| recordings | sweep (s) | client RSS before / peak (MB) | peak - before (MB) | RSS at 1/4, 1/2, 3/4, end (MB) "
+          "| client Python peak (MB) | load before -> after |")
+    print("|---|---|---|---|---|---|---|")
+    for n in counts:
+        base = Path(tempfile.mkdtemp(prefix="delaycomp-mem-"))
+        try:
+            items = ([recording(s, seconds) for s in range(n)] if ship_runs else
+                     [ScaleRecording(s, seconds) for s in range(n)])
+            r = scale(items, ("none",), 2, base / "r", delays=(3,), message_log=1000 if ship_runs else None)
+            del items
+        finally:
+            shutil.rmtree(base, ignore_errors=True)
+        print(f"| {n} | {r['wall_s']:.1f} | {r['rss0_mb']:.0f} / {r['rss_peak_mb']:.0f} | "
+              f"{r['rss_peak_mb'] - r['rss0_mb']:.1f} | {', '.join(f'{x:.0f}' for x in r['rss_quarters'])} | "
+              f"{r['py_peak_mb']:.1f} | {r['load_before']} -> {r['load_after']} |", flush=True)
+    return 0
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--recordings", type=int, default=1000)
@@ -201,14 +246,22 @@ def main():
     ap.add_argument("--workers", default="2,1", help="LocalCluster sizes, comma-separated (default 2,1)")
     ap.add_argument("--compare", type=int, default=8, help="recordings of the bit-for-bit comparison (default 8)")
     ap.add_argument("--keep", default=None, metavar="DIR", help="keep the Parquet datasets under DIR")
+    ap.add_argument("--memory", default=None, metavar="N,...",
+                    help="instead: client peak RSS against these numbers of recordings (cheap tasks)")
+    ap.add_argument("--ship-runs", action="store_true",
+                    help="with --memory: make the runs in the client and ship them (the old way), Dask's default logs")
     args = ap.parse_args()
+    if args.memory:
+        return memory([int(x) for x in args.memory.split(",")], args.duration_s, args.ship_runs)
     workers = [int(w) for w in args.workers.split(",") if w.strip()]
     t0 = time.perf_counter()
-    runs = [recording(s, args.duration_s) for s in range(args.recordings)]
+    # the sweep's recordings as sources, made by the workers; the comparison's made here
+    items = [ScaleRecording(s, args.duration_s) for s in range(args.recordings)]
+    runs = [recording(s, args.duration_s) for s in range(min(args.compare, args.recordings) or 1)]
     preds = [p for p in P.names() if P.available(p, T, 6, runs[0])[0]]
     missing = [p for p in P.names() if p not in preds]
-    print(f"scale run: {len(runs)} recordings x {len(DELAYS_FRAMES)} delays ({DELAYS_FRAMES[0]}..{DELAYS_FRAMES[-1]} "
-          f"frames) x {len(preds)} predictors = {len(runs) * len(DELAYS_FRAMES) * len(preds)} evaluations; "
+    print(f"scale run: {len(items)} recordings x {len(DELAYS_FRAMES)} delays ({DELAYS_FRAMES[0]}..{DELAYS_FRAMES[-1]} "
+          f"frames) x {len(preds)} predictors = {len(items) * len(DELAYS_FRAMES) * len(preds)} evaluations; "
           f"{args.duration_s:g} s at 60 Hz each (made in {time.perf_counter() - t0:.1f} s); {os.cpu_count()} CPUs; "
           f"load {load()}")
     if missing:
@@ -220,7 +273,7 @@ def main():
             d = base / f"workers-{w}"
             if d.exists():
                 shutil.rmtree(d)
-            r = scale(runs, preds, w, d)
+            r = scale(items, preds, w, d)
             rows.append(r)
             print(f"LocalCluster({w}): start-up {r['startup_s']:.1f} s, sweep {r['wall_s']:.1f} s, "
                   f"{r['eval_per_s']:.0f} evaluations/s; client RSS {r['rss0_mb']:.0f} MB before, peak "
@@ -243,7 +296,7 @@ def main():
                     if ok else "DIFFERS: " + str(diff))
             print(f"  {label:<17} {what}; smooth-fit fields: {n_fit} of {len(ref) * len(FIT_FIELDS)} differ, "
                   f"largest relative difference {rel:.1e}")
-        n_full = len(runs) * len(DELAYS_FRAMES) * len(preds)
+        n_full = len(items) * len(DELAYS_FRAMES) * len(preds)
         print(f"records kept in memory: {per:.0f} bytes each (tracemalloc) -> {per * n_full / 2**20:.0f} MB for "
               f"this sweep, {per * 1e4 * len(DELAYS_FRAMES) * len(preds) / 2**20:.0f} MB for 10^4 recordings; "
               f"streamed to Parquet instead")
