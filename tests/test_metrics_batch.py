@@ -207,6 +207,13 @@ def test_pooled_predictors_equal_fresh_ones():
     assert filterpool.make("mcfarland", T, 3, runs[1], {"start": 66}) is f1
     assert filterpool.make("mcfarland", T, 4, runs[1], {"start": 66}) is not f1
     assert filterpool.make("oracle", T, 3, runs[0], {"start": 66}) is not filterpool.make("oracle", T, 3, runs[0], {"start": 66})
+    # options are keyed by value and type, nested ones by their JSON text
+    assert filterpool.make("mcfarland", T, 3, runs[0], {"start": 67}) is not f1
+    assert filterpool.make("mcfarland", T, 3, runs[0], {"start": 66.0}) is not f1
+    g = filterpool.make("lms", T, 3, runs[0], {"start": 66, "mu": 0.01})
+    assert filterpool.make("lms", T, 3, runs[1], {"mu": 0.01, "start": 66}) is g
+    assert filterpool._options_key({"x": [1, 2]}) == '{"x": [1, 2]}'
+    assert filterpool._options_key({"x": object()}) is None
     filterpool.clear()
 
 

@@ -45,6 +45,24 @@ def _pool():
     return pool
 
 
+_SCALARS = (str, int, float, bool, type(None))
+
+
+def _options_key(options):
+    """Options as a hashable key: flat scalar options (the sweep's ``{"start": w0}``) as
+    a sorted tuple of items, anything else as its canonical JSON text; None when the
+    options are not JSON."""
+    if not options:
+        return ()
+    if all(type(v) in _SCALARS for v in options.values()):
+        # the value's type is part of the key: 1 and 1.0 and True give one JSON text each
+        return tuple(sorted((str(k), type(v).__name__, v) for k, v in options.items()))
+    try:
+        return json.dumps(options, sort_keys=True)
+    except (TypeError, ValueError):
+        return None
+
+
 def _key(name, frame_s, delay_frames, run, options):
     """The pool's key of a predictor, or None when it must be built afresh."""
     spec = P.REGISTRY.get(name)
@@ -63,9 +81,8 @@ def _key(name, frame_s, delay_frames, run, options):
             return None
     elif name not in RUN_FREE:
         return None
-    try:
-        opts = json.dumps(options, sort_keys=True)
-    except (TypeError, ValueError):
+    opts = _options_key(options)
+    if opts is None:
         return None
     # the factory itself is part of the key: a replaced registry entry is not confused
     return (name, spec.factory, float(frame_s), delay_frames, extra, opts)

@@ -56,6 +56,12 @@ def _single_threaded_blas():
         return  # the user's choice stands
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
+    import sys
+
+    # A BLAS library reads these variables when it loads; only one loaded before us (an
+    # embedding program's numpy) needs threadpoolctl, whose import costs 50 ms of start-up.
+    if "numpy" not in sys.modules and "scipy" not in sys.modules:
+        return
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # an optional speed-up, not a requirement
