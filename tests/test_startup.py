@@ -1,5 +1,5 @@
 """What the command line loads before it parses: building the parser (``delaycomp --help``,
-``delaycomp design ...``) must not import the heavy libraries that only some commands
+``delaycomp design ...``) must not import numpy, nor the heavy libraries that only some commands
 need (issue 13: python-control through ``sim`` cost 1.5-2 s of every start). Module-set
 assertions in a fresh interpreter; the timing is in bench/startup.py."""
 
@@ -10,7 +10,7 @@ import sys
 import pytest
 
 #: Imported only by the commands that use them, never by the parser.
-HEAVY = ("control", "scipy.signal", "scipy.optimize", "matplotlib", "jsbsim", "pandas")
+HEAVY = ("numpy", "scipy", "control", "scipy.signal", "scipy.optimize", "matplotlib", "jsbsim", "pandas")
 
 
 def _probe(code):

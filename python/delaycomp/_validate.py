@@ -3,8 +3,6 @@ naming the parameter and quoting the value."""
 
 import math
 
-import numpy as np
-
 from .errors import DesignError
 
 __all__ = ["positive", "nonnegative", "finite", "in_open_interval", "array1d"]
@@ -47,6 +45,8 @@ def in_open_interval(name, value, lo, hi):
 
 def array1d(name, value, length=None):
     """A 1-D float array of finite values (of the given length)."""
+    import numpy as np  # the scalar validators above serve commands that start without numpy
+
     a = np.asarray(value, dtype=float)
     if a.ndim != 1:
         raise DesignError(f"{name} must be 1-D, got shape {a.shape}")

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from . import catalog as _catalog
 from ._validate import nonnegative, positive
 from .errors import DesignError
 
@@ -73,7 +74,7 @@ LOES_BAND_RAD_S = (0.1, 10.0)
 MISMATCH_GOOD = 10.0
 
 #: Compensators the handling analysis can put in front of the delay.
-HANDLING_COMPENSATORS = ("none", "mcfarland", "extrapolator", "leadlag", "state-space")
+HANDLING_COMPENSATORS = _catalog.HANDLING_COMPENSATORS
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,8 @@
 """McFarland's velocity predictor and its sinusoidal tuning (Sec. 3.2,
 Eqs. (3.10)-(3.16) of NASA/CR-2007-215095)."""
 
+import math
 from dataclasses import dataclass
-
-import numpy as np
 
 from ._validate import positive
 from .errors import DesignError
@@ -56,12 +55,12 @@ def _check(delay_s, frame_s, w0_rad_s):
     td = positive("delay_s", delay_s)
     T = positive("frame_s", frame_s)
     w0 = positive("w0", w0_rad_s)
-    if w0 * T >= np.pi:
+    if w0 * T >= math.pi:
         raise DesignError(f"w0 * frame_s must be < pi (pass band below Nyquist), got {w0 * T!r}")
     return td, T, w0
 
 
-def sinusoidal_tuning(delay_s, frame_s, w0_rad_s=6 * np.pi):
+def sinusoidal_tuning(delay_s, frame_s, w0_rad_s=6 * math.pi):
     """McFarland's sinusoidal tuning, the closed forms Eqs. (3.14)-(3.16).
 
     The three coefficients satisfy three boundary conditions on the pass band
@@ -104,15 +103,15 @@ def sinusoidal_tuning(delay_s, frame_s, w0_rad_s=6 * np.pi):
     """
     td, T, w0 = _check(delay_s, frame_s, w0_rad_s)
     th, ps = w0 * T, w0 * td
-    s, c = np.sin(th), np.cos(th)
+    s, c = math.sin(th), math.cos(th)
     den = 2 * w0 * s * (1 - c)
-    b0 = ((ps + np.sin(ps) * (1 - 2 * c)) * s + (0.5 * th * s - np.cos(ps) * (1 - c)) * (1 + 2 * c)) / den
-    b1 = (2 * np.sin(th + ps) - 2 * ps * c - th * (1 + c)) / (2 * w0 * (1 - c))
-    b2 = ((ps - np.sin(ps) + 0.5 * th) * s - np.cos(ps) * (1 - c)) / den
+    b0 = ((ps + math.sin(ps) * (1 - 2 * c)) * s + (0.5 * th * s - math.cos(ps) * (1 - c)) * (1 + 2 * c)) / den
+    b1 = (2 * math.sin(th + ps) - 2 * ps * c - th * (1 + c)) / (2 * w0 * (1 - c))
+    b2 = ((ps - math.sin(ps) + 0.5 * th) * s - math.cos(ps) * (1 - c)) / den
     return McFarlandDesign(b=(float(b0), float(b1), float(b2)), delay_s=td, frame_s=T, w0_rad_s=w0)
 
 
-def sinusoidal_filter(delay_s, frame_s, w0_rad_s=6 * np.pi, channels=1):
+def sinusoidal_filter(delay_s, frame_s, w0_rad_s=6 * math.pi, channels=1):
     """The runtime McFarland predictor (:class:`delaycomp.filters.McFarland`)
     tuned by :func:`sinusoidal_tuning`, Eqs. (3.14)-(3.16).
 
@@ -133,7 +132,7 @@ def sinusoidal_filter(delay_s, frame_s, w0_rad_s=6 * np.pi, channels=1):
     return sinusoidal_tuning(delay_s, frame_s, w0_rad_s).to_filter(channels=channels)
 
 
-def solve_boundary_conditions(delay_s, frame_s, w0_rad_s=6 * np.pi):
+def solve_boundary_conditions(delay_s, frame_s, w0_rad_s=6 * math.pi):
     """Solve McFarland's three boundary conditions directly (a 3x3 linear solve).
 
     At ``z = e^{j theta0}``, Eq. (3.13) set equal to ``1/(j w0)`` gives
@@ -148,6 +147,8 @@ def solve_boundary_conditions(delay_s, frame_s, w0_rad_s=6 * np.pi):
     """
     td, T, w0 = _check(delay_s, frame_s, w0_rad_s)
     th = w0 * T
+    import numpy as np  # only this solve needs numpy; the tuning above starts fast
+
     zinv = np.exp(-1j * th * np.arange(3))  # z^0, z^-1, z^-2 at the band edge
     rhs = np.exp(1j * w0 * td) / (1j * w0) - (T / 2) * (1 + np.exp(-1j * th)) / (1 - np.exp(-1j * th))
     A = np.vstack([np.ones(3), zinv.real, zinv.imag])

@@ -26,8 +26,9 @@ def register(sub):
     """Add the `deadreckon` subcommand."""
     from ._common import deprecated_alias
 
-    from ..pose.deadreckoning import DEFAULT_RATES_HZ, DEFAULT_THRESHOLDS
-    from ..pose.predictors import DIS_MODELS
+    from ..catalog import DEAD_RECKONING_RATES_HZ as DEFAULT_RATES_HZ
+    from ..catalog import DEAD_RECKONING_THRESHOLDS as DEFAULT_THRESHOLDS
+    from ..catalog import DIS_MODELS
 
     p = sub.add_parser(
         "deadreckon",

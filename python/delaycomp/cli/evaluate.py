@@ -16,7 +16,7 @@ def register(sub):
     """Add the `evaluate` subcommand."""
     from ._common import deprecated_alias
 
-    from ..predictors import names
+    from ..catalog import PREDICTORS
 
     p = sub.add_parser(
         "evaluate",
@@ -67,9 +67,9 @@ def register(sub):
     )
     p.add_argument(
         "--predictors",
-        default=",".join(names()),
+        default=",".join(PREDICTORS),
         metavar="NAME,...",
-        help=f"predictors to evaluate (default: all: {','.join(names())})",
+        help=f"predictors to evaluate (default: all: {','.join(PREDICTORS)})",
     )
     p.add_argument(
         "--reference-model",

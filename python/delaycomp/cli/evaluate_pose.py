@@ -14,13 +14,13 @@ DEFAULT_HORIZONS_MS = (20.0, 50.0, 100.0)
 
 def run_pose(args):
     """Handle ``delaycomp evaluate FILES --format pose`` (options of `evaluate`)."""
-    from ..predictors import names as scalar_names
+    from ..catalog import PREDICTORS as SCALAR_PREDICTORS
     from ..pose.evaluate import evaluate_pose
     from ..pose.predictors import DEFAULT_NAMES, REGISTRY
     from ..pose.runs import read_pose
 
     # The scalar predictor list is the option's default: for pose traces the pose default applies.
-    if args.predictors == ",".join(scalar_names()):
+    if args.predictors == ",".join(SCALAR_PREDICTORS):
         preds = list(DEFAULT_NAMES)
     else:
         preds = names_arg(args.predictors, list(REGISTRY), "--predictors", "pose predictor")

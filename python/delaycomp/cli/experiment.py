@@ -58,7 +58,7 @@ def register(sub):
     """Add the `experiment` subcommand."""
     from ._common import deprecated_alias
 
-    from ..sim.experiment import COMPENSATORS
+    from ..catalog import SIM_COMPENSATORS as COMPENSATORS
     from ..sim.task_names import TASKS
 
     p = sub.add_parser(

@@ -51,7 +51,7 @@ def resolve_aircraft(args):
 
 def register(sub):
     """Add the `handling` subcommand."""
-    from ..handling import BANDWIDTH_BOUNDARIES, HANDLING_COMPENSATORS
+    from ..catalog import HANDLING_CATEGORIES, HANDLING_COMPENSATORS
 
     p = sub.add_parser(
         "handling",
@@ -71,7 +71,7 @@ def register(sub):
     p.add_argument("--delays-ms", default="0,100,200,300", help="visual delays in ms (default 0,100,200,300)")
     p.add_argument("--compensators", default="none,mcfarland,state-space",
                    help=f"comma-separated, of: {', '.join(HANDLING_COMPENSATORS)} (default none,mcfarland,state-space)")
-    p.add_argument("--category", choices=sorted(BANDWIDTH_BOUNDARIES), default="C",
+    p.add_argument("--category", choices=sorted(HANDLING_CATEGORIES), default="C",
                    help="bandwidth-criterion flight phase category: C (terminal: approach, landing; default) or A "
                    "(precision tracking)")
     p.add_argument("--frame-ms", type=float, default=1000 / 60, help="frame of the compensators, ms (default 16.667)")

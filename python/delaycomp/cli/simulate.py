@@ -13,7 +13,7 @@ def add_setup_args(p):
     """The aircraft/pilot options shared by ``simulate``, ``experiment`` and ``demo``."""
     from ._common import deprecated_alias
 
-    from ..sim.aircraft import AIRCRAFT
+    from ..catalog import AIRCRAFT
 
     p.add_argument("--aircraft", default="737",
                    help=f"JSBSim aircraft ({', '.join(AIRCRAFT)}) or 'eq-2.11' (the report's linear roll "

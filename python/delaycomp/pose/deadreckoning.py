@@ -38,16 +38,17 @@ from ..errors import DataError, DesignError
 from ..flightlogs import _common_grid, _strict, read_dataflash_fields
 from ..readlimits import as_limits, check_regular_file
 from . import so3
+from .. import catalog as _catalog
 from .predictors import DIS_MODELS
 
 __all__ = ["EntityTrack", "read_track", "jsbsim_track", "dead_reckon", "sweep", "DeadReckoningResult", "DEFAULT_THRESHOLDS",
            "DEFAULT_RATES_HZ", "quaternion_from_euler"]
 
 #: (position m, orientation deg) threshold pairs of the default sweep.
-DEFAULT_THRESHOLDS = ((0.1, 1.0), (0.25, 2.0), (0.5, 3.0), (1.0, 3.0), (2.0, 6.0))
+DEFAULT_THRESHOLDS = _catalog.DEAD_RECKONING_THRESHOLDS
 
 #: Fixed send rates of the default sweep, Hz.
-DEFAULT_RATES_HZ = (5.0, 10.0, 30.0)
+DEFAULT_RATES_HZ = _catalog.DEAD_RECKONING_RATES_HZ
 
 
 def quaternion_from_euler(roll, pitch, yaw):

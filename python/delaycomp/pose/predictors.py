@@ -22,13 +22,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import catalog as _catalog
 from ..errors import DataError, DesignError
 
 __all__ = ["PosePredictorSpec", "REGISTRY", "names", "design", "PosePredictor", "make", "DEFAULT_PARAMS",
            "DIS_MODELS", "DEFAULT_NAMES"]
 
 #: The nine IEEE 1278.1 dead-reckoning models.
-DIS_MODELS = ("static", "fpw", "rpw", "rvw", "fvw", "fpb", "rpb", "rvb", "fvb")
+DIS_MODELS = _catalog.DIS_MODELS
 
 #: Hyperparameters. The orientation ones were tuned on the first 40 % of the
 #: MMSys'18 head trace (``scripts/pose_tune.py``, mean angular MAE over 20,

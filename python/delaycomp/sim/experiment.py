@@ -10,6 +10,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .. import catalog as _catalog
 from .._validate import nonnegative, positive
 from ..errors import DesignError
 from ..mcfarland import sinusoidal_filter
@@ -40,8 +41,7 @@ __all__ = [
 #: Compensator names of the closed-loop experiments (those of
 #: :mod:`delaycomp.predictors`, whose factories build them, plus ``state-space`` with
 #: the aircraft's linear model as reference).
-COMPENSATORS = ("none", "extrapolator", "mcfarland", "mcfarland-sr", "sa", "sa-forgetting", "rls",
-                "rls-forgetting", "kaczmarz", "lms", "state-space")
+COMPENSATORS = _catalog.SIM_COMPENSATORS
 
 #: The band of Sec. 2.3 (Cardullo, Telban and Guo): time delay raised the integrated
 #: stick PSD in [0.17, 0.4] Hz.
