@@ -31,7 +31,8 @@ def legacy_fit(t, x, n_sines=13, poly_order=4, log=None):
     """The old metrics.fit_smooth (greedy frequencies, then least_squares(method="lm",
     max_nfev=30)); returns ``(w, coef, r)``. ``log(step, **arrays)`` gets every
     intermediate."""
-    from delaycomp.metrics import _basis, _peak_frequency_of
+    from delaycomp.metrics import _basis
+    from delaycomp.smoothfit import _peak_frequency
 
     log = log or (lambda *a, **k: None)
     frame_s = float(np.median(np.diff(t)))
@@ -44,8 +45,11 @@ def legacy_fit(t, x, n_sines=13, poly_order=4, log=None):
     c = np.linalg.lstsq(B, x, rcond=None)[0]
     r = x - B @ c
     log("greedy0", B=B, c=c, r=r)
+    # the greedy search's spectrum: Hann window, 8x zero padding (the new fit's, unchanged)
+    window = np.hanning(t.size)
+    nfft = int(2 ** math.ceil(math.log2(t.size * 8)))
     for i in range(n_sines):
-        f = _peak_frequency_of(r, frame_s, 8, f_lo, f_hi, freqs, min_sep)
+        f = _peak_frequency(r, window, nfft, frame_s, f_lo, f_hi, freqs, min_sep)
         freqs.append(f)
         B = _basis(t, 2 * np.pi * np.array(freqs), poly_order, t_mid, t_half)
         c = np.linalg.lstsq(B, x, rcond=None)[0]

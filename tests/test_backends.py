@@ -15,42 +15,15 @@ from delaycomp import predictors as P
 from delaycomp.errors import DataError, DesignError
 from delaycomp.evaluate import RECORD_KEYS, evaluate
 from delaycomp.runs import Run, write_run
+from plant_runs import plant_run
 
 T = 1 / 60
 
 distributed = pytest.importorskip("distributed", reason="the Dask backend needs distributed: pip install 'delaycomp[dask]'")
 
 
-@pytest.fixture(scope="module")
-def client():
-    """One LocalCluster of 2 single-threaded worker processes for the whole module."""
-    import cloudpickle
-
-    # the workers do not have tests/ on their path: ship this module's task functions by value
-    cloudpickle.register_pickle_by_value(sys.modules[__name__])
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                       silence_logs=40)
-    c = distributed.Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
-    cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
-
-
 def _synthetic(seed, seconds=10.0):
-    """The plant y'' = u - y' (Euler, T = 1/60 s) driven by a random sum of sines."""
-    rng = np.random.default_rng(seed)
-    n = int(round(seconds / T))
-    t = np.arange(n) * T
-    u = sum(a * np.sin(2 * np.pi * f * t + rng.uniform(0, 6))
-            for a, f in [(rng.uniform(0.1, 1), rng.uniform(0.05, 1.2)) for _ in range(5)])
-    y = np.zeros(n)
-    dy = np.zeros(n)
-    for k in range(1, n):
-        dy[k] = dy[k - 1] + T * (u[k - 1] - dy[k - 1])
-        y[k] = y[k - 1] + T * dy[k - 1]
-    return Run(t, y, dy, u - dy, u, frame_s=T, name=f"syn{seed}",
-               meta={"source": f"syn{seed}.csv", "reference_model": "cphs2017-plant"})
+    return plant_run(seed, seconds)
 
 
 def _same(a, b):

@@ -5,7 +5,6 @@ message holds its task's arguments); the CLI's streamed mode hands the workers p
 
 import gc
 import os
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,23 +15,14 @@ from delaycomp import recordstore
 from delaycomp.evaluate import evaluate
 from delaycomp.runs import Run, write_run
 from delaycomp.runsource import RunFile, is_source, load_run
+from plant_runs import plant_run
 
 T = 1 / 60
 distributed = pytest.importorskip("distributed", reason="the Dask backend needs distributed: pip install 'delaycomp[dask]'")
 
 
 def _synthetic(seed, seconds=3.0):
-    """y'' = u - y' (Euler, T = 1/60 s) driven by a random sum of sines."""
-    rng = np.random.default_rng(seed)
-    n = int(round(seconds / T))
-    t = np.arange(n) * T
-    u = sum(a * np.sin(2 * np.pi * f * t + rng.uniform(0, 6))
-            for a, f in [(rng.uniform(0.1, 1), rng.uniform(0.05, 1.2)) for _ in range(4)])
-    y, dy = np.zeros(n), np.zeros(n)
-    for k in range(1, n):
-        dy[k] = dy[k - 1] + T * (u[k - 1] - dy[k - 1])
-        y[k] = y[k - 1] + T * dy[k - 1]
-    return Run(t, y, dy, u - dy, u, frame_s=T, name=f"tiny{seed}", meta={"source": f"tiny{seed}.csv"})
+    return plant_run(seed, seconds, n_sines=4, name="tiny", reference_model=None)
 
 
 @dataclass(frozen=True)
@@ -49,20 +39,6 @@ class _Tiny:
     def load(self):
         (Path(self.marks) / f"{self.seed}-{os.getpid()}").touch()
         return _synthetic(self.seed)
-
-
-@pytest.fixture(scope="module")
-def client():
-    import cloudpickle
-
-    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers have no tests/ on their path
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                       silence_logs=40)
-    c = distributed.Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
-    cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
 
 
 N_RUNS = 24

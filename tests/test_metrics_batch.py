@@ -25,7 +25,7 @@ from delaycomp import metrics_batch as MB
 from delaycomp import predictors as P
 from delaycomp.evaluate import RECORD_KEYS, RunContext, evaluate_run, predict, warmup_frames
 from delaycomp.readers import read_run
-from delaycomp.runs import Run
+from plant_runs import plant_run
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 TRACKING = sorted((DATA / "tracking-cphs2017" / "dp").glob("*.csv"))
@@ -38,19 +38,7 @@ FIT_RTOL, SHIFT_ATOL_S = 1e-8, 2e-7
 
 
 def _synthetic(seed, seconds=12.0):
-    """The plant y'' = u - y' (Euler, T = 1/60 s) driven by a random sum of sines."""
-    rng = np.random.default_rng(seed)
-    n = int(round(seconds / T))
-    t = np.arange(n) * T
-    u = sum(a * np.sin(2 * np.pi * f * t + rng.uniform(0, 6))
-            for a, f in [(rng.uniform(0.1, 1), rng.uniform(0.05, 1.2)) for _ in range(5)])
-    y = np.zeros(n)
-    dy = np.zeros(n)
-    for k in range(1, n):
-        dy[k] = dy[k - 1] + T * (u[k - 1] - dy[k - 1])
-        y[k] = y[k - 1] + T * dy[k - 1]
-    return Run(t, y, dy, u - dy, u, frame_s=T, name=f"syn{seed}",
-               meta={"source": f"syn{seed}.csv", "reference_model": "cphs2017-plant"})
+    return plant_run(seed, seconds)
 
 
 def _bits(a, b):

@@ -7,21 +7,8 @@
 use delaycomp::statespace::{Integral, INTEGRAL_BLOCK};
 use delaycomp::Filter;
 
-/// SplitMix64 in [0, 1).
-struct Rng(u64);
-
-impl Rng {
-    fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.unit() * n as f64) as usize
-    }
-}
+mod common;
+use common::Rng;
 
 /// A running exact sum: non-overlapping partials whose sum is exactly the
 /// sum of everything added (Shewchuk 1997, the two-sum of Knuth/Dekker).

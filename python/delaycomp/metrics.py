@@ -193,27 +193,6 @@ def _basis(t, w, order, t_mid, t_half):
     return B
 
 
-def _peak_frequency_of(r, frame_s, pad, f_lo, f_hi, taken, min_sep):
-    n = r.size
-    nfft = int(2 ** math.ceil(math.log2(n * pad)))
-    spec = np.abs(np.fft.rfft(r * np.hanning(n), nfft))
-    f = np.fft.rfftfreq(nfft, frame_s)
-    ok = (f >= f_lo) & (f <= f_hi)
-    for ft in taken:
-        ok &= np.abs(f - ft) >= min_sep
-    if not ok.any():
-        return None
-    idx = np.flatnonzero(ok)
-    k = idx[np.argmax(spec[idx])]
-    if 0 < k < spec.size - 1:
-        # parabolic interpolation of the log magnitude around the peak bin
-        a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
-        den = a - 2 * b + c
-        off = 0.5 * (a - c) / den if den != 0 else 0.0
-        return float((k + np.clip(off, -0.5, 0.5)) * (f[1] - f[0]))
-    return float(f[k])
-
-
 def fit_smooth(t_s, x, n_sines=13, poly_order=4, refine=True, f_max_hz=None):
     """Fit ``x(t)`` with a polynomial plus sinusoids of free frequency,
     amplitude and phase: the smooth fitting function of Sec. 5.1 (a 4th-order
@@ -223,7 +202,8 @@ def fit_smooth(t_s, x, n_sines=13, poly_order=4, refine=True, f_max_hz=None):
     Hann-windowed spectrum of the current residual, interpolated between bins,
     then a linear least-squares refit of all terms), then, when ``refine`` is
     true, refined to the least-squares optimum with each frequency kept within
-    1/8 cycle per fitted span of its greedy value (and in its own cell between
+    3/16 cycle per fitted span of its greedy value
+    (:data:`delaycomp.smoothfit.BOX_HALF_WIDTH_CYCLES`; and in its own cell between
     its neighbours) by variable projection: damped Newton steps on the
     frequencies, the amplitudes the linear least-squares solution at every
     step (:mod:`delaycomp.smoothfit`, which states the method, its sources and

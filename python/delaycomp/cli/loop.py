@@ -150,6 +150,17 @@ def _margin_lines(margins):
     return lines
 
 
+def _save_figure(comp, out):
+    """A comparison's figure as ``out/<name>.png`` and ``.svg``; returns the paths written."""
+    fig = comp.plot()
+    files = []
+    for ext in ("png", "svg"):
+        path = out / f"{comp.name}.{ext}"
+        fig.savefig(path, dpi=110)
+        files.append(str(path))
+    return files
+
+
 def _compare_delays(args, delays):
     """Figs. 2.4-2.5 (``delay``) or 2.6 (``systems``): one figure with every delay."""
     for d in delays:
@@ -165,12 +176,7 @@ def _compare_delays(args, delays):
     from ..delayeffect import delay_comparison, systems_comparison
 
     comp = delay_comparison(delays) if args.compensator == "delay" else systems_comparison(delays)
-    fig = comp.plot()
-    files = []
-    for ext in ("png", "svg"):
-        path = out / f"{comp.name}.{ext}"
-        fig.savefig(path, dpi=110)
-        files.append(str(path))
+    files = _save_figure(comp, out)
     if args.json:
         print_json(_finite({"compensator": args.compensator, "comparisons": [{**comp.to_dict(), "files": files}],
                             "skipped": [], "files": files}))
@@ -232,12 +238,7 @@ def _compare(args):
             print(f"delaycomp loop compare: skipped {args.compensator} at {d} s: {e}", file=sys.stderr)
             skipped.append({"delay_s": d, "reason": str(e)})
             continue
-        fig = comp.plot()
-        files = []
-        for ext in ("png", "svg"):
-            path = out / f"{comp.name}.{ext}"
-            fig.savefig(path, dpi=110)
-            files.append(str(path))
+        files = _save_figure(comp, out)
         written.extend(files)
         results.append({**comp.to_dict(), "files": files, "delay_s": d})
     if args.json:
