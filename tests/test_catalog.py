@@ -35,6 +35,13 @@ def test_help_lists_every_name_without_numpy():
             "print(sorted(m for m in ('numpy', 'scipy') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
-    help_text = subprocess.run([sys.executable, "-m", "delaycomp", "evaluate", "--help"], capture_output=True,
-                               text=True, check=True).stdout
-    assert "oracle-state" in help_text.replace("\n", "")
+
+
+
+def test_evaluate_defaults_to_every_registered_predictor():
+    import argparse
+
+    from delaycomp.cli import build_parser
+
+    subs = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert subs.choices["evaluate"].get_default("predictors") == ",".join(P.names())
