@@ -177,33 +177,74 @@ fn spike(b: [f64; 3], mu: f64, window: usize, max_streak: usize) -> Floor {
 }
 
 /// `c . [y, dy, ddy, u, I]` with the trapezoidal integral of
-/// `g = w_u u + w_y y` (Eq. (4.57); the design's default weights 1 and 0),
-/// summed as the core sums it (`statespace::Integral`): a running sum over
-/// blocks of `INTEGRAL_BLOCK` increments from -0.0, added to the integral at
-/// the last block's close. One loop, one frame after the other.
+/// `g = w_u u`, as the core forms them (`statespace::Integral` with the
+/// design's default weights 1 and 0, `StateSpaceCoeff::step`): each chunk
+/// of `INTEGRAL_CHUNK` increments scanned in two levels, a carry over the
+/// chunks of a block of `INTEGRAL_BLOCK`, a base over the blocks, and the
+/// output's products fused into its additions. One loop, one frame after
+/// the other, compiled for FMA where the CPU has it (else `mul_add` is a
+/// library call).
 fn state_space_coeff(c: [f64; 5], frame_s: f64) -> Floor {
-    let p = delaycomp::statespace::INTEGRAL_BLOCK;
-    let (w_u, w_y) = (1.0, 0.0);
     Box::new(move |x, out| {
-        let (y, dy, ddy, u) = (x[0], x[1], x[2], x[3]);
-        let h = 0.5 * frame_s;
-        let (mut base, mut run, mut count) = (0.0, -0.0, 0);
-        let mut g_prev = w_u * u[0] + w_y * y[0];
-        for k in 0..y.len() {
-            let g = w_u * u[k] + w_y * y[k];
-            let mut integral = base;
-            if k > 0 {
-                run += h * (g + g_prev);
-                integral = base + run;
-                count += 1;
-                if count == p {
-                    (base, run, count) = (integral, -0.0, 0);
-                }
-            }
-            g_prev = g;
-            out[k] = c[0] * y[k] + c[1] * dy[k] + c[2] * ddy[k] + c[3] * u[k] + c[4] * integral;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the function needs FMA, and the CPU has it.
+            #[allow(unsafe_code)]
+            return unsafe { ssc_floor_fma(&c, frame_s, x, out) };
         }
+        ssc_floor(&c, frame_s, x, out)
     })
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma")]
+fn ssc_floor_fma(c: &[f64; 5], frame_s: f64, x: &[&[f64]], out: &mut [f64]) {
+    ssc_floor(c, frame_s, x, out)
+}
+
+#[inline(always)]
+fn ssc_floor(c: &[f64; 5], frame_s: f64, x: &[&[f64]], out: &mut [f64]) {
+    let (p, q) = (delaycomp::statespace::INTEGRAL_BLOCK, delaycomp::statespace::INTEGRAL_CHUNK);
+    assert_eq!(q, 4);
+    let w_u = 1.0;
+    let (y, dy, ddy, u) = (x[0], x[1], x[2], x[3]);
+    let h = 0.5 * frame_s;
+    let (mut base, mut carry, mut count) = (0.0, -0.0, 0);
+    let (mut x0, mut x1, mut x2, mut x10) = (0.0, 0.0, 0.0, 0.0);
+    let mut g_prev = w_u * u[0];
+    for k in 0..y.len() {
+        let g = w_u * u[k];
+        let mut integral = base;
+        if k > 0 {
+            let d = h * (g + g_prev);
+            let t = match count % 4 {
+                0 => {
+                    x0 = d;
+                    d
+                }
+                1 => {
+                    x1 = d;
+                    x10 = d + x0;
+                    x10
+                }
+                2 => {
+                    x2 = d;
+                    (d + x1) + x0
+                }
+                _ => (d + x2) + x10,
+            };
+            let r = carry + t;
+            integral = base + r;
+            count += 1;
+            if count == p {
+                (base, carry, count) = (integral, -0.0, 0);
+            } else if count % 4 == 0 {
+                carry = r;
+            }
+        }
+        g_prev = g;
+        out[k] = c[4].mul_add(integral, c[3].mul_add(u[k], c[2].mul_add(ddy[k], c[1].mul_add(dy[k], c[0] * y[k]))));
+    }
 }
 
 fn cases() -> Vec<Case> {

@@ -371,10 +371,13 @@ impl Filter {
         if nc == 1 && n > 0 {
             let ni = signals.len();
             let ch = &mut self.channels[0];
+            // Longer blocks mean fewer per-block costs (the dispatch, the
+            // fused guard's saved state, a delay line's ring update, the
+            // state-space integral's frames stepped up to a chunk boundary).
             // Kinds of one or two inputs take longer blocks (their inputs and
-            // output still fit L1): fewer per-block costs (the dispatch, the
-            // fused guard's saved state, a delay line's ring update).
-            let block = (4 * GUARD_BLOCK / ni.max(1)).clamp(GUARD_BLOCK, 4 * GUARD_BLOCK);
+            // output still fit L1), and so does the state-space form (see
+            // `Stage::long_blocks`).
+            let block = if ch.stage.long_blocks() { 4 * GUARD_BLOCK } else { (4 * GUARD_BLOCK / ni.max(1)).clamp(GUARD_BLOCK, 4 * GUARD_BLOCK) };
             let mut k0 = 0;
             while k0 < n {
                 let k1 = (k0 + block).min(n);

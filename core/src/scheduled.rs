@@ -197,8 +197,7 @@ impl Scheduled {
         let w_y = r * self.w_y[i] + t * self.w_y[i + 1];
         let g = w_u * u + w_y * y;
         let integ = self.integral.step(0.0, g);
-        let c = &self.current;
-        c[0] * y + c[1] * dy + c[2] * ddy + c[3] * u + c[4] * integ
+        crate::statespace::output(&self.current, y, dy, ddy, u, integ)
     }
 
     /// Forget the integral.

@@ -147,6 +147,14 @@ impl Stage {
         }
     }
 
+    /// [`crate::filter::Filter::process`] gives the kind blocks of 1024
+    /// frames: the state-space coefficient form reads its block once (its
+    /// guard is fused) and steps a few frames per block up to its
+    /// integral's chunk boundaries, so longer blocks cost less.
+    pub fn long_blocks(&self) -> bool {
+        matches!(self, Stage::StateSpaceCoeff(_))
+    }
+
     /// Input signal names.
     pub fn inputs(&self) -> Inputs {
         match self {

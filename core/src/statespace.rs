@@ -43,33 +43,52 @@ pub const N_REGRESSORS: usize = 5;
 /// Largest state dimension of the full form.
 pub const MAX_STATES: usize = 8;
 
-/// Increments per block of the integral's two-level sum (see [`Integral`]).
+/// Increments per block of the integral's sum (see [`Integral`]).
 pub const INTEGRAL_BLOCK: usize = 32;
+
+/// Increments per chunk of the integral's sum (see [`Integral`]); the
+/// block form's vector width.
+pub const INTEGRAL_CHUNK: usize = 4;
 
 /// The running trapezoidal integral shared by both forms.
 ///
+/// # The increment
+/// `d(k) = T/2 [g(k) + g(k-1)]` with `g = w_u u + w_y y`, and `g = w_u u`
+/// when `w_y == 0` (the report's `x4 = b0 integral(u)` of Eq. (4.33); this
+/// changes at most the sign of a zero).
+///
 /// # Summation order and its rounding bound
-/// Without a leak the increments `d(i) = T/2 [g(i) + g(i-1)]` are summed in
-/// two levels, counted from the integral's (re)start: a running sum `R` of
-/// the increments of the current block of [`INTEGRAL_BLOCK`] (= P) frames,
-/// started at `-0.0` (an exact identity for addition), and a base `B`, the
-/// integral at the close of the last full block (`integral_init` before):
-/// `I(k) = B + R(k)`, and `B = I(k)` when a block closes. The blocks'
-/// running sums are independent, so the block form
-/// ([`StateSpaceCoeff::process_block`]) runs several at once (a serial sum
-/// is one dependent add per frame, 4 cycles of latency), with the same
-/// additions in the same order as `step`: the two stay bit for bit equal.
-/// Every term of `I(k)` (k increments since the restart) goes through at
-/// most `h = P - 1 + ceil(k / P)` rounded additions, so (Higham, *Accuracy
-/// and Stability of Numerical Algorithms*, 2nd ed., Eq. (4.4), which holds
-/// for any summation order)
+/// Without a leak the increments are summed in three levels, counted from
+/// the integral's (re)start:
+/// - chunks of [`INTEGRAL_CHUNK`] (= 4) increments `x0..x3`, whose running
+///   sums are formed as a log-step scan: `t0 = x0`, `t1 = x1 + x0`,
+///   `t2 = (x2 + x1) + x0`, `t3 = (x3 + x2) + (x1 + x0)` (two additions per
+///   value; the vector form computes all four at once with two shifted
+///   adds);
+/// - within a block of [`INTEGRAL_BLOCK`] (= 32) frames, a carry `C` (the
+///   block's sum at the close of the last chunk, `-0.0` at the block's
+///   start, an exact identity for addition): `R(k) = C + t_q`, and
+///   `C = R(k)` at a chunk's close;
+/// - a base `B`, the integral at the close of the last full block
+///   (`integral_init` before): `I(k) = B + R(k)`, and `B = I(k)` when a
+///   block closes.
+///
+/// `step` forms exactly these sums frame by frame (it keeps the chunk's
+/// earlier increments), and the block form
+/// ([`StateSpaceCoeff::process_block`]) forms them four frames at a time,
+/// with the same additions on the same operands: the two stay bit for bit
+/// equal. Every increment of `I(k)` (k increments since the restart) goes
+/// through at most 2 additions in its chunk, 7 in the carry, 1 into `R`
+/// and `ceil(k / 32)` into the base, `h = 10 + ceil(k / 32)` rounded
+/// additions in all, so (Higham, *Accuracy and Stability of Numerical
+/// Algorithms*, 2nd ed., Eq. (4.4), which holds for any summation order)
 ///
 /// ```text
 /// |I_computed(k) - I_exact(k)| <= gamma_h (|integral_init| + sum_i |d(i)|),  gamma_h = h u / (1 - h u),  u = 2^-53
 /// ```
 ///
 /// for the computed increments `d(i)`, against `h = k` for the plain
-/// recursion `I(k) = I(k-1) + d(k)`: an hour at 60 Hz has h <= 6,781
+/// recursion `I(k) = I(k-1) + d(k)`: an hour at 60 Hz has h <= 6,760
 /// instead of 216,000 (`tests/integral_sum.rs` checks the bound against an
 /// exactly rounded sum). With a leak (`integral_leak_s`) the recursion
 /// `I(k) = a I(k-1) + d(k)` is kept as it is, one frame after the other.
@@ -83,8 +102,11 @@ pub struct Integral {
     value: f64,
     /// I at the close of the last full block (without a leak).
     base: f64,
-    /// Sum of the current block's increments, from -0.0 (without a leak).
-    run: f64,
+    /// The current block's sum at the close of its last chunk, from -0.0.
+    carry: f64,
+    /// The current chunk's increments x0, x1, x2 and x1 + x0.
+    x: [f64; 3],
+    x10: f64,
     /// Increments in the current block, 0..INTEGRAL_BLOCK.
     count: usize,
     g_prev: f64,
@@ -113,7 +135,9 @@ impl Integral {
             init,
             value: init,
             base: init,
-            run: -0.0,
+            carry: -0.0,
+            x: [0.0; 3],
+            x10: 0.0,
             count: 0,
             g_prev: 0.0,
             started: false,
@@ -138,6 +162,16 @@ impl Integral {
         self.frozen = true;
     }
 
+    /// g(k) (see [`Integral`]).
+    #[inline(always)]
+    fn g(&self, y: f64, u: f64) -> f64 {
+        if self.w_y == 0.0 {
+            self.w_u * u
+        } else {
+            self.w_u * u + self.w_y * y
+        }
+    }
+
     /// Advance one frame and return I(k).
     #[inline]
     pub fn step(&mut self, y: f64, u: f64) -> f64 {
@@ -146,17 +180,36 @@ impl Integral {
             self.started = false;
             return self.value;
         }
-        let g = self.w_u * u + self.w_y * y;
+        let g = self.g(y, u);
         if self.started {
             let d = 0.5 * self.frame_s * (g + self.g_prev);
             if self.decay == 1.0 {
-                self.run += d;
-                self.value = self.base + self.run;
+                // The chunk's scan (see the type's docs), lane q = count % 4.
+                let t = match self.count % INTEGRAL_CHUNK {
+                    0 => {
+                        self.x[0] = d;
+                        d
+                    }
+                    1 => {
+                        self.x[1] = d;
+                        self.x10 = d + self.x[0];
+                        self.x10
+                    }
+                    2 => {
+                        self.x[2] = d;
+                        (d + self.x[1]) + self.x[0]
+                    }
+                    _ => (d + self.x[2]) + self.x10,
+                };
+                let r = self.carry + t;
+                self.value = self.base + r;
                 self.count += 1;
                 if self.count == INTEGRAL_BLOCK {
                     self.base = self.value;
-                    self.run = -0.0;
+                    self.carry = -0.0;
                     self.count = 0;
+                } else if self.count.is_multiple_of(INTEGRAL_CHUNK) {
+                    self.carry = r;
                 }
             } else {
                 self.value = self.decay * self.value + d;
@@ -164,7 +217,7 @@ impl Integral {
         } else {
             self.value = self.init;
             self.base = self.init;
-            self.run = -0.0;
+            self.carry = -0.0;
             self.count = 0;
             self.started = true;
         }
@@ -176,7 +229,7 @@ impl Integral {
     pub fn reset(&mut self) {
         self.value = self.init;
         self.base = self.init;
-        self.run = -0.0;
+        self.carry = -0.0;
         self.count = 0;
         self.g_prev = 0.0;
         self.started = false;
@@ -207,199 +260,195 @@ impl StateSpaceCoeff {
         &self.c
     }
 
-    /// One frame.
+    /// One frame: `c0 y + c1 y' + c2 y'' + c3 u + c4 I`, summed left to
+    /// right with each product fused into its addition (`mul_add`, one
+    /// rounding per term; the same bits on every platform, as IEEE 754
+    /// fixes the fused multiply-add).
     #[inline]
     pub fn step(&mut self, y: f64, dy: f64, ddy: f64, u: f64) -> f64 {
         let i = self.integral.step(y, u);
-        let c = &self.c;
-        c[0] * y + c[1] * dy + c[2] * ddy + c[3] * u + c[4] * i
+        output(&self.c, y, dy, ddy, u, i)
     }
 
     /// Many frames of clean input at once, bit for bit equal to
-    /// [`StateSpaceCoeff::step`] frame by frame. Per pass over at most
-    /// [`SS_BLOCK`] frames: the increments `T/2 (g(k) + g(k-1))` vectorize;
-    /// the running sums of the integral's blocks (see [`Integral`]) run as
-    /// up to eight independent chains at once (`block_sums`); the bases are
-    /// added block by block (one dependent add per block), and the output
-    /// `c0 y + c1 y' + c2 y'' + c3 u + c4 I`, summed left to right as in
-    /// `step`, vectorizes again. Every addition is the one `step` makes, in
-    /// its order. With a leak the recursion is one multiply-add per frame,
-    /// after the vectorized parts. On x86-64 CPUs with AVX2 (detected at run
-    /// time) the same code runs compiled for AVX2: four lanes instead of
-    /// two, the same operations on each value (no fused multiply-add), so
-    /// the same bits.
+    /// [`StateSpaceCoeff::step`] frame by frame: four frames at a time (a
+    /// chunk of the integral, see [`Integral`]), the increments, the chunk's
+    /// scan (two shifted adds), the carry and base and the output computed
+    /// for the four frames together, with the additions `step` makes on the
+    /// same operands. The frames before the first whole chunk and after the
+    /// last are stepped; so is everything with a leak (its recursion is one
+    /// dependent multiply-add per frame). On x86-64 CPUs with AVX2 and FMA
+    /// (detected at run time) the same code runs compiled for them (a chunk
+    /// is one vector register; a fused multiply-add is one instruction
+    /// instead of a call); the bits are the same.
     pub fn process_block(&mut self, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64]) {
         self.dispatch::<false>(y, dy, ddy, u, out);
     }
 
     /// [`StateSpaceCoeff::process_block`] with the input guard fused: runs the
-    /// block and, in the same pass, proves every input within `max_abs` by
-    /// the sum test of [`crate::filter`] (the rounded sum of non-negative
-    /// terms is never below any of them; a NaN or an infinity fails it).
-    /// False, with the state as before and `out` scratch, when the test
-    /// fails (the caller then guards the block sample by sample).
+    /// block and, in the same pass, proves every input within `max_abs` by a
+    /// sum of squares, one fused multiply-add per value (see
+    /// [`square_bound`]). False, with the state as before and `out` scratch,
+    /// when the test fails (the caller then guards the block sample by
+    /// sample, which decides exactly; the test may refuse a clean block
+    /// whose values come within a few ulps of `max_abs` or beyond 1e154,
+    /// never pass a bad one).
     pub fn process_block_within(&mut self, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64], max_abs: f64) -> bool {
         let saved = self.integral.clone();
         let total = self.dispatch::<true>(y, dy, ddy, u, out);
-        // `!(sum <= max_abs)` is also true for a NaN sum.
-        if !(total <= max_abs) {
+        // `!(sum <= bound)` is also true for a NaN sum.
+        if !(total <= square_bound(max_abs)) {
             self.integral = saved;
             return false;
         }
         true
     }
 
-    /// The block form compiled for AVX2 where the CPU has it, else for the
-    /// baseline. With `GUARD`, returns `sum |x|` over the four inputs.
+    /// The block form compiled for AVX2 and FMA where the CPU has them, else
+    /// for the baseline. With `GUARD`, returns `sum x^2` over the four inputs.
     #[inline]
     fn dispatch<const GUARD: bool>(&mut self, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64]) -> f64 {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the function's only requirement is AVX2, and the CPU
-            // has it (checked just above).
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the function's only requirements are AVX2 and FMA, and
+            // the CPU has both (checked just above).
             #[allow(unsafe_code)]
             return unsafe { block_avx2::<GUARD>(self, y, dy, ddy, u, out) };
         }
         self.block::<GUARD>(y, dy, ddy, u, out)
     }
 
-    /// The block form (see [`StateSpaceCoeff::process_block`]); inlined into
-    /// both entry points of `dispatch`.
+    /// The block form for the baseline (see [`StateSpaceCoeff::process_block`]).
     #[inline(always)]
     fn block<const GUARD: bool>(&mut self, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64]) -> f64 {
-        let n = y.len();
-        let (dy, ddy, u, out) = (&dy[..n], &ddy[..n], &u[..n], &mut out[..n]);
-        let mut k0 = 0;
-        // A fresh or disturbed integral starts (or freezes) on its first frame.
-        while k0 < n && (self.integral.frozen || !self.integral.started) {
-            out[k0] = self.step(y[k0], dy[k0], ddy[k0], u[k0]);
-            k0 += 1;
-        }
+        let (head, whole) = self.head(y, dy, ddy, u, out);
         let mut sum = 0.0;
-        if GUARD && k0 > 0 {
-            sum = guard_sum(&y[..k0], &dy[..k0], &ddy[..k0], &u[..k0]);
+        if head < whole {
+            let (ys, ds, as_, us, os) = (&y[..whole], &dy[..whole], &ddy[..whole], &u[..whole], &mut out[..whole]);
+            sum = match (self.integral.w_y == 0.0, self.integral.decay == 1.0) {
+                (true, true) => self.chunks::<GUARD, false, false>(ys, ds, as_, us, os, head),
+                (false, true) => self.chunks::<GUARD, true, false>(ys, ds, as_, us, os, head),
+                (true, false) => self.chunks::<GUARD, false, true>(ys, ds, as_, us, os, head),
+                (false, false) => self.chunks::<GUARD, true, true>(ys, ds, as_, us, os, head),
+            };
         }
-        if self.integral.decay != 1.0 {
-            self.leaky_block(&y[k0..], &dy[k0..], &ddy[k0..], &u[k0..], &mut out[k0..]);
-            if GUARD {
-                sum += guard_sum(&y[k0..], &dy[k0..], &ddy[k0..], &u[k0..]);
-            }
-            return sum;
-        }
-        let mut v = [0.0; SS_VBUF];
-        while k0 < n {
-            let k1 = (k0 + SS_BLOCK).min(n);
-            sum += self.two_level_pass::<GUARD>(&y[k0..k1], &dy[k0..k1], &ddy[k0..k1], &u[k0..k1], &mut out[k0..k1], &mut v);
-            k0 = k1;
-        }
-        sum
+        sum + self.tail::<GUARD>(y, dy, ddy, u, out, head, whole)
     }
 
-    /// One pass of at most [`SS_BLOCK`] frames of a started, undisturbed,
-    /// leak-free integral. `v` holds the increments at their positions in
-    /// the integral's blocks: position `count + i` for frame i, the block's
-    /// earlier positions and the last block's later ones padded with -0.0
-    /// (x + -0.0 == x exactly, so a padded chain equals the unpadded one).
+    /// Steps the frames before the first chunk: a disturbed integral's
+    /// first frame (it freezes) and a fresh one's (it starts), then, without
+    /// a leak, the frames up to a chunk's start, at least one. Returns that
+    /// count and the end of the last whole chunk after it.
     #[inline(always)]
-    fn two_level_pass<const GUARD: bool>(&mut self, ys: &[f64], dys: &[f64], ddys: &[f64], us: &[f64], os: &mut [f64], v: &mut [f64; SS_VBUF]) -> f64 {
-        const P: usize = INTEGRAL_BLOCK;
-        let m = ys.len();
-        let (dys, ddys, us, os) = (&dys[..m], &ddys[..m], &us[..m], &mut os[..m]);
-        let c = self.c;
-        let it = &mut self.integral;
-        let off = it.count;
-        let total = off + m;
-        let nb = total.div_ceil(P);
-        let (w_u, w_y, half_t) = (it.w_u, it.w_y, 0.5 * it.frame_s);
-        let v = &mut v[..nb * P];
-        v[..off].fill(-0.0);
-        v[total..].fill(-0.0);
-        // The increments; g(k-1) is recomputed from the previous frame's
-        // inputs (the same operations, so the same value as `g_prev`).
-        let g0 = w_u * us[0] + w_y * ys[0];
-        v[off] = half_t * (g0 + it.g_prev);
-        for ((((d, &uk), &yk), &up), &yp) in v[off + 1..total].iter_mut().zip(&us[1..]).zip(&ys[1..]).zip(&us[..m - 1]).zip(&ys[..m - 1]) {
-            *d = half_t * ((w_u * uk + w_y * yk) + (w_u * up + w_y * yp));
+    fn head(&mut self, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64]) -> (usize, usize) {
+        const Q: usize = INTEGRAL_CHUNK;
+        let n = y.len();
+        let (dy, ddy, u, out) = (&dy[..n], &ddy[..n], &u[..n], &mut out[..n]);
+        let it = &self.integral;
+        let restart = if it.frozen { 2 } else { usize::from(!it.started) };
+        let head = if it.decay != 1.0 {
+            restart.min(n)
+        } else {
+            let count = if restart > 0 { 0 } else { it.count };
+            // At least one frame, so that the chunks find the previous
+            // frame's input in the slice (a call that starts on a chunk's
+            // start steps its first chunk).
+            let to_chunk = (Q - count % Q) % Q;
+            (restart + if restart + to_chunk == 0 { Q } else { to_chunk }).min(n)
+        };
+        for k in 0..head {
+            out[k] = self.step(y[k], dy[k], ddy[k], u[k]);
         }
-        it.g_prev = w_u * us[m - 1] + w_y * ys[m - 1];
-        // Running sums R of the blocks, eight, four, two and one at a time.
-        let mut b = 0;
-        while b < nb {
-            let start = if b == 0 { it.run } else { -0.0 };
-            let left = nb - b;
-            let g = if left >= 8 { 8 } else if left >= 4 { 4 } else if left >= 2 { 2 } else { 1 };
-            let blk = &mut v[b * P..(b + g) * P];
-            match g {
-                8 => block_sums::<8>(blk, start),
-                4 => block_sums::<4>(blk, start),
-                2 => block_sums::<2>(blk, start),
-                _ => block_sums::<1>(blk, start),
-            }
-            b += g;
+        (head, head + (n - head) / Q * Q)
+    }
+
+    /// Steps the frames after the last whole chunk; with `GUARD`, returns
+    /// `sum x^2` over the inputs of the stepped frames (head and tail).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn tail<const GUARD: bool>(&mut self, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64], head: usize, whole: usize) -> f64 {
+        let n = y.len();
+        let (dy, ddy, u, out) = (&dy[..n], &ddy[..n], &u[..n], &mut out[..n]);
+        let t = whole.max(head);
+        for k in t..n {
+            out[k] = self.step(y[k], dy[k], ddy[k], u[k]);
         }
-        // The output block by block with I = B + R; a full block's last I
-        // is the next block's base.
-        let mut base = it.base;
-        let mut value = base;
-        for b in 0..nb {
-            let (lo, hi) = ((b * P).max(off), ((b + 1) * P).min(total));
-            let rs = &v[lo..hi];
-            let (i0, i1) = (lo - off, hi - off);
-            let (fo, fy, fd, fa, fu) = (&mut os[i0..i1], &ys[i0..i1], &dys[i0..i1], &ddys[i0..i1], &us[i0..i1]);
-            for (((((o, &yk), &dk), &ak), &uk), &r) in fo.iter_mut().zip(fy).zip(fd).zip(fa).zip(fu).zip(rs) {
-                *o = c[0] * yk + c[1] * dk + c[2] * ak + c[3] * uk + c[4] * (base + r);
-            }
-            value = base + v[hi - 1];
-            if hi == (b + 1) * P {
-                base = value;
-            }
-        }
-        it.value = value;
-        it.base = base;
-        it.count = total % P;
-        it.run = if it.count == 0 { -0.0 } else { v[total - 1] };
-        // The guard's sum on the pass's inputs, in L1 by now.
         if GUARD {
-            guard_sum(ys, dys, ddys, us)
+            guard_sum(&y[..head], &dy[..head], &ddy[..head], &u[..head]) + guard_sum(&y[t..], &dy[t..], &ddy[t..], &u[t..])
         } else {
             0.0
         }
     }
 
-    /// The block form with a leak: `I(k) = a I(k-1) + d(k)`, frame after
-    /// frame, the memoryless part and the increments vectorized beside it.
+    /// Frames `k0..` (whole chunks; k0 at a chunk's start unless `LEAK`) of
+    /// a started, undisturbed integral, four at a time. `WY`: g has its `y`
+    /// term (`w_y != 0`). `LEAK`: the recursion `I = a I + d`,
+    /// frame after frame, instead of the scan. With `GUARD`, returns
+    /// `sum x^2` over the four inputs of these frames.
     #[inline(always)]
-    fn leaky_block(&mut self, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64]) {
+    fn chunks<const GUARD: bool, const WY: bool, const LEAK: bool>(&mut self, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64], k0: usize) -> f64 {
+        const Q: usize = INTEGRAL_CHUNK;
         let n = y.len();
         let (dy, ddy, u, out) = (&dy[..n], &ddy[..n], &u[..n], &mut out[..n]);
         let c = self.c;
         let it = &mut self.integral;
         let (w_u, w_y, half_t, decay) = (it.w_u, it.w_y, 0.5 * it.frame_s, it.decay);
-        let (mut value, mut g_prev) = (it.value, it.g_prev);
-        let mut inc = [0.0; SS_BLOCK];
-        let mut k0 = 0;
-        while k0 < n {
-            let k1 = (k0 + SS_BLOCK).min(n);
-            let m = k1 - k0;
-            let (ys, dys, ddys, us) = (&y[k0..k1], &dy[k0..k1], &ddy[k0..k1], &u[k0..k1]);
-            let os = &mut out[k0..k1];
-            for ((((o, &yk), &dk), &ak), &uk) in os.iter_mut().zip(ys).zip(dys).zip(ddys).zip(us) {
-                *o = c[0] * yk + c[1] * dk + c[2] * ak + c[3] * uk;
+        let (mut base, mut carry, mut count) = (it.base, it.carry, it.count);
+        let mut value = it.value;
+        let mut acc = [0.0f64; Q];
+        // The previous frame's g: the state's at the slice's start.
+        let mut gp = it.g_prev;
+        let mut k = k0;
+        while k < n {
+            let (yk, dk, ak, uk) = (&y[k..k + Q], &dy[k..k + Q], &ddy[k..k + Q], &u[k..k + Q]);
+            let mut g = [0.0; Q];
+            for j in 0..Q {
+                g[j] = if WY { w_u * uk[j] + w_y * yk[j] } else { w_u * uk[j] };
             }
-            let inc = &mut inc[..m];
-            for ((d, &yk), &uk) in inc.iter_mut().zip(ys).zip(us) {
-                let g = w_u * uk + w_y * yk;
-                *d = half_t * (g + g_prev);
-                g_prev = g;
+            let gsh = [gp, g[0], g[1], g[2]];
+            let mut x = [0.0; Q];
+            for j in 0..Q {
+                x[j] = half_t * (g[j] + gsh[j]);
             }
-            for (o, &d) in os.iter_mut().zip(inc.iter()) {
-                value = decay * value + d;
-                *o += c[4] * value;
+            // The scan: s1 = x + [-0, x0, x1, x2], t = s1 + [-0, -0, s1_0, s1_1]
+            // (x + -0.0 == x exactly).
+            let s1 = [x[0] + -0.0, x[1] + x[0], x[2] + x[1], x[3] + x[2]];
+            let t = [s1[0] + -0.0, s1[1] + -0.0, s1[2] + s1[0], s1[3] + s1[1]];
+            let mut i = [0.0; Q];
+            if LEAK {
+                for j in 0..Q {
+                    value = decay * value + x[j];
+                    i[j] = value;
+                }
+            } else {
+                for j in 0..Q {
+                    i[j] = base + (carry + t[j]);
+                }
             }
-            k0 = k1;
+            let o = &mut out[k..k + Q];
+            for j in 0..Q {
+                o[j] = output(&c, yk[j], dk[j], ak[j], uk[j], i[j]);
+            }
+            if GUARD {
+                for j in 0..Q {
+                    acc[j] += (yk[j] * yk[j] + dk[j] * dk[j]) + (ak[j] * ak[j] + uk[j] * uk[j]);
+                }
+            }
+            if !LEAK {
+                value = i[Q - 1];
+                count += Q;
+                if count == INTEGRAL_BLOCK {
+                    (base, carry, count) = (value, -0.0, 0);
+                } else {
+                    carry += t[Q - 1];
+                }
+            }
+            gp = g[Q - 1];
+            k += Q;
         }
-        it.value = value;
-        it.g_prev = g_prev;
+        (it.base, it.carry, it.count, it.value) = (base, carry, count, value);
+        it.g_prev = gp;
+        (acc[0] + acc[1]) + (acc[2] + acc[3])
     }
 
     /// Forget the integral.
@@ -413,70 +462,196 @@ impl StateSpaceCoeff {
     }
 }
 
-/// Frames per pass of [`StateSpaceCoeff::process_block`] (its increments
-/// live on the stack); the guarded blocks of [`crate::filter`] (256 frames)
-/// take one pass.
-pub const SS_BLOCK: usize = 256;
-
-/// Positions of one pass: up to P - 1 before its first frame, rounded up to
-/// whole blocks.
-const SS_VBUF: usize = (INTEGRAL_BLOCK - 1 + SS_BLOCK).div_ceil(INTEGRAL_BLOCK) * INTEGRAL_BLOCK;
-
-/// [`StateSpaceCoeff::block`] compiled for AVX2 (the same operations on
-/// each value as the baseline build: results are bit for bit equal).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn block_avx2<const GUARD: bool>(f: &mut StateSpaceCoeff, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64]) -> f64 {
-    f.block::<GUARD>(y, dy, ddy, u, out)
+/// `c0 y + c1 y' + c2 y'' + c3 u + c4 I`, left to right, each product fused
+/// into its addition (also the scheduled form's, `crate::scheduled`).
+#[inline(always)]
+pub(crate) fn output(c: &[f64; N_REGRESSORS], y: f64, dy: f64, ddy: f64, u: f64, i: f64) -> f64 {
+    c[4].mul_add(i, c[3].mul_add(u, c[2].mul_add(ddy, c[1].mul_add(dy, c[0] * y))))
 }
 
-/// `sum |x|` over the four inputs (the guard's sum test: the rounded sum
-/// of non-negative terms, in any order, is never below any of them). The
-/// four terms of a frame are added first (independent of the other
-/// frames), then into 16 lanes: one dependent add per frame, spread over
-/// enough chains that their latency overlaps.
+/// The block form for AVX2 and FMA: [`StateSpaceCoeff::block`] with the
+/// leak-free chunks in vector registers ([`chunks_avx2`]); the bits are
+/// those of the baseline build.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn block_avx2<const GUARD: bool>(f: &mut StateSpaceCoeff, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64]) -> f64 {
+    let (head, whole) = f.head(y, dy, ddy, u, out);
+    let mut sum = 0.0;
+    if head < whole {
+        let (ys, ds, as_, us, os) = (&y[..whole], &dy[..whole], &ddy[..whole], &u[..whole], &mut out[..whole]);
+        sum = match (f.integral.w_y == 0.0, f.integral.decay == 1.0) {
+            (true, true) if f.integral.w_u == 1.0 => chunks_avx2::<GUARD, false, true>(f, ys, ds, as_, us, os, head),
+            (true, true) => chunks_avx2::<GUARD, false, false>(f, ys, ds, as_, us, os, head),
+            (false, true) => chunks_avx2::<GUARD, true, false>(f, ys, ds, as_, us, os, head),
+            // The leak's recursion is serial: the portable form, compiled here.
+            (true, false) => f.chunks::<GUARD, false, true>(ys, ds, as_, us, os, head),
+            (false, false) => f.chunks::<GUARD, true, true>(ys, ds, as_, us, os, head),
+        };
+    }
+    sum + f.tail::<GUARD>(y, dy, ddy, u, out, head, whole)
+}
+
+/// [`StateSpaceCoeff::chunks`] without a leak, one chunk per AVX2 register:
+/// the same operations on the same operands, lane by lane (`x + -0.0 == x`
+/// exactly, so the shifted-in lanes of the scan change nothing), so the
+/// same bits. `k0` is at a chunk's start. Without a `y` term, g(k-1) is
+/// `w_u` times u loaded one frame back (the same product as g's), and with
+/// the default weights (`UNIT`: w_u = 1, w_y = 0) g is u itself (`1 u` is
+/// exact), so neither takes a multiply or a shuffle; with a `y` term g is
+/// rotated one lane instead.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn chunks_avx2<const GUARD: bool, const WY: bool, const UNIT: bool>(f: &mut StateSpaceCoeff, y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64], out: &mut [f64], k0: usize) -> f64 {
+    use std::arch::x86_64::*;
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn load(x: &[f64; 4]) -> __m256d {
+        _mm256_setr_pd(x[0], x[1], x[2], x[3])
+    }
+    let n = y.len();
+    let (dy, ddy, u, out) = (&dy[..n], &ddy[..n], &u[..n], &mut out[..n]);
+    let (yc, _) = y[k0..].as_chunks::<4>();
+    let (dc, _) = dy[k0..].as_chunks::<4>();
+    let (ac, _) = ddy[k0..].as_chunks::<4>();
+    let (uc, _) = u[k0..].as_chunks::<4>();
+    let (oc, _) = out[k0..].as_chunks_mut::<4>();
+    let c = f.c;
+    let it = &mut f.integral;
+    let nz = _mm256_set1_pd(-0.0);
+    let (c0, c1, c2, c3, c4) = (_mm256_set1_pd(c[0]), _mm256_set1_pd(c[1]), _mm256_set1_pd(c[2]), _mm256_set1_pd(c[3]), _mm256_set1_pd(c[4]));
+    let (w_u, w_y, half_t) = (_mm256_set1_pd(it.w_u), _mm256_set1_pd(it.w_y), _mm256_set1_pd(0.5 * it.frame_s));
+    let (mut base, mut carry, mut count) = (_mm256_set1_pd(it.base), _mm256_set1_pd(it.carry), it.count);
+    let mut i: __m256d;
+    // The guard's sums of squares, two chains of two fused multiply-adds.
+    let (mut acc_1, mut acc_2) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    // With a y term, g rotated, [g3, g0, g1, g2]; lane 0 of the previous
+    // chunk's is the previous frame's g (the state's before the first chunk).
+    let g_prev = it.g_prev;
+    let mut g_rot = _mm256_set1_pd(g_prev);
+    let nc = yc.len();
+    let (dc, ac, uc, oc) = (&dc[..nc], &ac[..nc], &uc[..nc], &mut oc[..nc]);
+    // Without it, chunk m's u one frame back, u[k0 + 4m - 1..]: `head`
+    // steps at least one frame, so k0 >= 1.
+    let (u_back, _) = u[k0 - 1..].as_chunks::<4>();
+    let u_back = &u_back[..nc];
+    let g_of = |v: __m256d| if UNIT { v } else { _mm256_mul_pd(w_u, v) };
+    // One chunk: its output and guard terms; evaluates to its scan t.
+    macro_rules! chunk {
+        ($m:expr) => {{
+            let m = $m;
+            let (yv, dv, av, uv) = (load(&yc[m]), load(&dc[m]), load(&ac[m]), load(&uc[m]));
+            // g and the previous frames' g, [g(-1), g0, g1, g2].
+            let (g, gp) = if WY {
+                let g = _mm256_add_pd(_mm256_mul_pd(w_u, uv), _mm256_mul_pd(w_y, yv));
+                let gr = _mm256_permute4x64_pd::<0x93>(g);
+                let gp = _mm256_blend_pd::<0b0001>(gr, g_rot);
+                g_rot = gr;
+                (g, gp)
+            } else {
+                (g_of(uv), g_of(load(&u_back[m])))
+            };
+            let x = _mm256_mul_pd(half_t, _mm256_add_pd(g, gp));
+            // The scan: s1 = x + [-0, x0, x1, x2], t = s1 + [-0, -0, s1_0, s1_1].
+            let s1 = _mm256_add_pd(x, _mm256_blend_pd::<0b0001>(_mm256_permute4x64_pd::<0x90>(x), nz));
+            let t = _mm256_add_pd(s1, _mm256_permute2f128_pd::<0x02>(s1, nz));
+            i = _mm256_add_pd(base, _mm256_add_pd(carry, t));
+            let ov = _mm256_fmadd_pd(c4, i, _mm256_fmadd_pd(c3, uv, _mm256_fmadd_pd(c2, av, _mm256_fmadd_pd(c1, dv, _mm256_mul_pd(c0, yv)))));
+            // SAFETY: `oc[m]` is four f64 to write.
+            #[allow(unsafe_code)]
+            unsafe {
+                _mm256_storeu_pd(oc[m].as_mut_ptr(), ov)
+            };
+            if GUARD {
+                acc_1 = _mm256_fmadd_pd(dv, dv, _mm256_fmadd_pd(yv, yv, acc_1));
+                acc_2 = _mm256_fmadd_pd(uv, uv, _mm256_fmadd_pd(av, av, acc_2));
+            }
+            t
+        }};
+    }
+    // A chunk anywhere in a block: the carry, or at the block's close the
+    // base, follows it.
+    macro_rules! counted_chunk {
+        ($m:expr) => {{
+            let t = chunk!($m);
+            count += 4;
+            if count == INTEGRAL_BLOCK {
+                (base, carry, count) = (_mm256_permute4x64_pd::<0xFF>(i), nz, 0);
+            } else {
+                carry = _mm256_add_pd(carry, _mm256_permute4x64_pd::<0xFF>(t));
+            }
+        }};
+    }
+    const PER_BLOCK: usize = INTEGRAL_BLOCK / 4;
+    // The first chunk on its own (`i` is set before any use).
+    counted_chunk!(0);
+    let mut m = 1;
+    while m < nc && count != 0 {
+        counted_chunk!(m);
+        m += 1;
+    }
+    // Whole blocks (count is 0 here and after each).
+    while m + PER_BLOCK <= nc {
+        for j in 0..PER_BLOCK - 1 {
+            let t = chunk!(m + j);
+            carry = _mm256_add_pd(carry, _mm256_permute4x64_pd::<0xFF>(t));
+        }
+        chunk!(m + PER_BLOCK - 1);
+        (base, carry) = (_mm256_permute4x64_pd::<0xFF>(i), nz);
+        m += PER_BLOCK;
+    }
+    while m < nc {
+        counted_chunk!(m);
+        m += 1;
+    }
+    it.base = _mm256_cvtsd_f64(base);
+    it.carry = _mm256_cvtsd_f64(carry);
+    it.count = count;
+    it.value = _mm256_cvtsd_f64(_mm256_permute4x64_pd::<0xFF>(i));
+    it.g_prev = if WY {
+        _mm256_cvtsd_f64(g_rot)
+    } else if UNIT {
+        u[n - 1]
+    } else {
+        it.w_u * u[n - 1]
+    };
+    let acc = _mm256_add_pd(acc_1, acc_2);
+    let lo = _mm256_castpd256_pd128(acc);
+    let hi = _mm256_extractf128_pd::<1>(acc);
+    let pair = _mm_add_pd(lo, hi);
+    _mm_cvtsd_f64(_mm_add_sd(pair, _mm_unpackhi_pd(pair, pair)))
+}
+
+/// `sum x^2` over the four inputs of a few frames (see [`square_bound`]).
 #[inline(always)]
 fn guard_sum(y: &[f64], dy: &[f64], ddy: &[f64], u: &[f64]) -> f64 {
-    const L: usize = 16;
     let n = y.len();
     let (dy, ddy, u) = (&dy[..n], &ddy[..n], &u[..n]);
-    let mut acc = [0.0f64; L];
-    let q = n - n % L;
-    let mut k = 0;
-    while k < q {
-        let (a, b, c, d) = (&y[k..k + L], &dy[k..k + L], &ddy[k..k + L], &u[k..k + L]);
-        for j in 0..L {
-            acc[j] += (a[j].abs() + b[j].abs()) + (c[j].abs() + d[j].abs());
-        }
-        k += L;
+    let mut acc = 0.0;
+    for k in 0..n {
+        acc += (y[k] * y[k] + dy[k] * dy[k]) + (ddy[k] * ddy[k] + u[k] * u[k]);
     }
-    for k in q..n {
-        acc[k - q] += (y[k].abs() + dy[k].abs()) + (ddy[k].abs() + u[k].abs());
-    }
-    // Lanes j and j + 2, + 4, ... first (vertical adds of adjacent pairs,
-    // which keeps the vectorizer's lanes as they are), then the two halves.
-    let mut t = [0.0f64; 2];
-    for j in 0..2 {
-        t[j] = ((acc[j] + acc[j + 2]) + (acc[j + 4] + acc[j + 6])) + ((acc[j + 8] + acc[j + 10]) + (acc[j + 12] + acc[j + 14]));
-    }
-    t[0] + t[1]
+    acc
 }
 
-/// Running sums of `G` blocks of [`INTEGRAL_BLOCK`] values in place, the
-/// first from `start`, the others from -0.0: G independent chains of
-/// dependent adds, interleaved so that they overlap.
-#[inline(always)]
-fn block_sums<const G: usize>(v: &mut [f64], start: f64) {
-    const P: usize = INTEGRAL_BLOCK;
-    let v = &mut v[..G * P];
-    let mut r = [-0.0f64; G];
-    r[0] = start;
-    for j in 0..P {
-        for q in 0..G {
-            r[q] += v[q * P + j];
-            v[q * P + j] = r[q];
-        }
+/// The fused guard's bound T on `S`, the computed sum of the squares of a
+/// block's inputs: `S <= T` proves every `|x| < max_abs` (M). Why: the
+/// terms are non-negative and rounding is monotone, so S is at least every
+/// computed square, `fl(x^2) >= x^2 (1 - u)` (u = 2^-53; squares in the
+/// normal range), and `T = fl(fl(M M) (1 - 2^-50)) <= M^2 (1 + u)^2 (1 -
+/// 2^-50) < M^2 (1 - u)`, so `x^2 <= S / (1 - u) < M^2`. A NaN or an
+/// infinity makes S NaN or infinite and fails (T is capped at the largest
+/// finite value); so does a square that overflows (|x| > 1.3e154: the block
+/// is then guarded sample by sample). A square that underflows belongs to
+/// an |x| below 1.5e-154, within any M >= 1e-100; below that M the test is
+/// off (T = -1, every block guarded sample by sample). One fused
+/// multiply-add per value instead of an absolute value and an addition.
+#[inline]
+pub(crate) fn square_bound(max_abs: f64) -> f64 {
+    if !(max_abs >= 1e-100) {
+        return -1.0;
     }
+    ((max_abs * max_abs) * (1.0 - 2f64.powi(-50))).min(f64::MAX)
 }
 
 /// Full form: `x = M r`, `x_p = Phi x + (Psi B) u`, `y_p = c_out . x_p`.
@@ -699,9 +874,13 @@ mod tests {
         // form (the AVX2 build where the CPU has it, and the baseline build
         // called directly) equals `step` bit for bit.
         let mut rng = Rng(7);
-        for trial in 0..40 {
+        for trial in 0..60 {
             let c = [rng.unit() - 0.5, rng.unit(), 0.1 * rng.unit(), rng.unit() - 0.5, 2.0 * rng.unit() - 1.0];
-            let mut integ = Integral::new(0.001 + 0.05 * rng.unit(), 2.0 * rng.unit() - 1.0, rng.unit() - 0.5, 4.0 * rng.unit() - 2.0).unwrap();
+            // Every third record without a y term, every sixth with the
+            // default weights (1, 0): the block form's three ways to g(k-1).
+            let w_u = if trial % 6 == 0 { 1.0 } else { 2.0 * rng.unit() - 1.0 };
+            let w_y = if trial % 3 == 0 { 0.0 } else { rng.unit() - 0.5 };
+            let mut integ = Integral::new(0.001 + 0.05 * rng.unit(), w_u, w_y, 4.0 * rng.unit() - 2.0).unwrap();
             if trial % 3 == 1 {
                 integ = integ.with_leak(0.1 + 3.0 * rng.unit()).unwrap();
             }
@@ -767,6 +946,33 @@ mod tests {
             a.clone().process_block(&y[100..], &dy[100..], &ddy[100..], &u[100..], &mut o2[100..]);
             assert_eq!(o1, o2, "input {input}: state changed by a refused block");
         }
+    }
+
+    #[test]
+    fn the_square_bound_refuses_every_value_beyond_max_abs() {
+        // The float just above M (and its negative), alone in a block or
+        // beside zeros, never passes; M itself may be refused (the block is
+        // then guarded sample by sample); a value a little below M passes.
+        let mut rng = Rng(3);
+        for trial in 0..20_000 {
+            let m = 10f64.powf(-99.0 + 252.0 * rng.unit()) * (1.0 + rng.unit());
+            let t = square_bound(m);
+            let above = f64::from_bits(m.to_bits() + 1 + rng.below(3) as u64);
+            for x in [above, -above] {
+                assert!(!(x.mul_add(x, 0.0) <= t), "trial {trial}: {x:e} passed the bound of {m:e}");
+                assert!(!(x * x + 0.0 <= t), "trial {trial}: {x:e} passed the bound of {m:e} (baseline sum)");
+            }
+            let inside = m * (1.0 - 1e-12);
+            assert!(inside.mul_add(inside, 0.0) <= t, "trial {trial}: {inside:e} refused by the bound of {m:e}");
+        }
+        // Non-finite sums fail; an M too small for the test turns it off; a
+        // huge M is capped so that an infinite square fails.
+        let t = square_bound(1e9);
+        assert!(!(f64::NAN <= t) && !(f64::INFINITY <= t));
+        assert_eq!(square_bound(1e-101), -1.0);
+        assert_eq!(square_bound(f64::NAN), -1.0);
+        assert_eq!(square_bound(1e300), f64::MAX);
+        assert!(!(f64::INFINITY <= square_bound(1e300)));
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! The state-space integral's two-level sum (`statespace::Integral`): its
+//! The state-space integral's three-level sum (`statespace::Integral`): its
 //! stated rounding bound against an exactly rounded sum (Shewchuk's
 //! partials, the algorithm of Python's `math.fsum`), and `Filter::process`
 //! equal to `Filter::step` bit for bit on random records with bad samples,
@@ -42,7 +42,7 @@ impl ExactSum {
 }
 
 /// Checks the docstring's bound at every frame of one record; returns the
-/// largest error in units of (|init| + sum |d|) * 2^-53, for the two-level
+/// largest error in units of (|init| + sum |d|) * 2^-53, for the three-level
 /// sum and for the plain recursion on the same increments.
 fn check_bound(frame_s: f64, w_u: f64, w_y: f64, init: f64, y: &[f64], u: &[f64]) -> (f64, f64) {
     let mut it = Integral::new(frame_s, w_u, w_y, init).unwrap();
@@ -56,7 +56,7 @@ fn check_bound(frame_s: f64, w_u: f64, w_y: f64, init: f64, y: &[f64], u: &[f64]
     for k in 0..y.len() {
         let got = it.step(y[k], u[k]);
         // The increment as the core computes it (the same operations).
-        let g = w_u * u[k] + w_y * y[k];
+        let g = if w_y == 0.0 { w_u * u[k] } else { w_u * u[k] + w_y * y[k] };
         if k > 0 {
             let d = 0.5 * frame_s * (g + g_prev);
             exact.add(d);
@@ -64,7 +64,9 @@ fn check_bound(frame_s: f64, w_u: f64, w_y: f64, init: f64, y: &[f64], u: &[f64]
             serial += d;
         }
         g_prev = g;
-        let h = (INTEGRAL_BLOCK - 1 + k.div_ceil(INTEGRAL_BLOCK)) as f64;
+        // 2 additions in the chunk's scan, 7 in the carry, 1 into the
+        // block's sum, one per block into the base.
+        let h = (10 + k.div_ceil(INTEGRAL_BLOCK)) as f64;
         let gamma = h * unit / (1.0 - h * unit);
         let want = exact.value();
         // One rounding of the reference on top of the bound.
@@ -90,13 +92,13 @@ fn the_integral_is_within_its_stated_rounding_bound_of_the_exact_sum() {
         y[k] = 0.3 + (k as f64 * 0.001).sin() + 1e-3 * (rng.unit() - 0.5);
     }
     let (worst, worst_serial) = check_bound(1.0 / 60.0, 0.7, -0.3, 0.25, &y, &u);
-    println!("random walk: two-level {worst:.1} u, plain recursion {worst_serial:.1} u (of |init| + sum |d|)");
+    println!("random walk: three-level {worst:.1} u, plain recursion {worst_serial:.1} u (of |init| + sum |d|)");
     // Constant increments of 0.1 / 60 (not representable): every add of the
     // plain recursion rounds the same way, its error grows with k.
     let ones = vec![0.1; n];
     let (worst, worst_serial) = check_bound(1.0 / 60.0, 1.0, 0.0, 0.0, &y, &ones);
-    println!("constant: two-level {worst:.1} u, plain recursion {worst_serial:.1} u");
-    assert!(worst < worst_serial, "the two-level sum should beat the recursion on constant increments");
+    println!("constant: three-level {worst:.1} u, plain recursion {worst_serial:.1} u");
+    assert!(worst < worst_serial, "the three-level sum should beat the recursion on constant increments");
     // Alternating signs and magnitudes over 12 decades.
     let wild: Vec<f64> = (0..20_000).map(|k| if k % 2 == 0 { 1.0 } else { -1.0 } * 10f64.powi(rng.below(13) as i32 - 6) * rng.unit()).collect();
     check_bound(0.02, 1.0, 0.0, -3.0, &y[..20_000], &wild);
