@@ -21,7 +21,9 @@
 //! after. `--quick` (3 rounds, 2*10^5 samples) never prints a verdict.
 //! Last, the memory traffic alone at `--samples`: sums of 2 and of 4 input
 //! streams into one output (McFarland reads two, state_space_coeff four),
-//! the least any kernel reading those streams can cost there.
+//! the least any kernel reading those streams can cost there, and the
+//! 4-stream figure against McFarland's cost (above 1, the goal cannot be met
+//! at that length by any kernel reading state_space_coeff's inputs).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -531,6 +533,16 @@ fn main() {
         println!();
         println!("memory traffic alone, {} samples: out = a + b (2 input streams, as McFarland) {:.2} / {:.2} ns/sample ({:.1} GB/s read+written at the min),", samples.max(16), two.0, two.1, 24.0 / two.0);
         println!("out = a + b + c + d (4 input streams, as state_space_coeff) {:.2} / {:.2} ns/sample ({:.1} GB/s): the 4-stream floor is {:.2}x the 2-stream one (median)", four.0, four.1, 40.0 / four.0, four.1 / two.1);
+        // The goal against what reading four streams costs at this length:
+        // above 1, no kernel that reads state_space_coeff's inputs can meet it.
+        let (_, mcf_med) = min_median(&results[0].2.core[mcf]);
+        let (_, ssc_med) = min_median(&results[0].2.core[ssc]);
+        println!(
+            "at {} samples: the 4-stream traffic alone is {:.2}x McFarland's whole cost (median); state_space_coeff is {:.2}x that traffic",
+            samples.max(16),
+            four.1 / mcf_med,
+            ssc_med / four.1
+        );
     }
 }
 
