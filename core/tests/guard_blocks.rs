@@ -20,9 +20,12 @@ fn guarded_blocks_of_a_long_record_equal_steps_bit_for_bit() {
         let n = inputs[0].len();
         let last = inputs.len() - 1;
         // A NaN on a block's first frame, an infinity on another's last, a
-        // finite value beyond max_abs (1e9) mid-block, and large but accepted
-        // values (the sum test fails, the exact test passes) in one block.
-        for (i, k, v) in [(0, 256, f64::NAN), (last, 767, f64::INFINITY), (0, 1100, 5e9), (last, 1101, -1e300)] {
+        // finite value beyond max_abs (1e9) mid-block, max_abs itself (kept)
+        // and the float just above it (replaced) in other blocks, and large
+        // but accepted values (the sum test fails, the exact test passes) in
+        // one block.
+        let above = f64::from_bits(1e9f64.to_bits() + 1);
+        for (i, k, v) in [(0, 256, f64::NAN), (last, 767, f64::INFINITY), (0, 1100, 5e9), (last, 1101, -1e300), (0, 1900, 1e9), (last, 2100, -above)] {
             inputs[i][k] = v;
         }
         for k in 1536..1600 {
@@ -43,7 +46,7 @@ fn guarded_blocks_of_a_long_record_equal_steps_bit_for_bit() {
             assert!(got[k].to_bits() == o[0].to_bits(), "{name}: frame {k}: block {} vs step {}", got[k], o[0]);
         }
         // (mcfarland_nonfinite carries NaNs of its own.)
-        assert!(blocks.nonfinite_count() >= 2 && blocks.rejected_count() == 2, "{name}");
+        assert!(blocks.nonfinite_count() >= 2 && blocks.rejected_count() == 3, "{name}");
         assert_eq!((blocks.nonfinite_count(), blocks.rejected_count()), (steps.nonfinite_count(), steps.rejected_count()), "{name}");
         assert_eq!(blocks.spike_count(), steps.spike_count(), "{name}");
     }
