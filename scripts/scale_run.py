@@ -137,6 +137,32 @@ def load():
     return "/".join(f"{x:.2f}" for x in os.getloadavg())
 
 
+def trimmed_rss_mb():
+    """RSS (MB) after a garbage collection, pyarrow's pool releasing its unused memory and
+    glibc's ``malloc_trim(0)`` (which returns malloc's free pages to the system): what is left
+    is held, not merely retained by an allocator. Also prints pyarrow's pool
+    (bytes allocated, backend). NaN where glibc is not the C library."""
+    import ctypes
+    import gc
+
+    import pyarrow
+
+    gc.collect()
+    pool = pyarrow.default_memory_pool()
+    before = rss_mb()
+    pool.release_unused()
+    after_pool = rss_mb()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        return float("nan")
+    after = rss_mb()
+    print(f"  (after the sweep: RSS {before:.1f} MB; pyarrow pool '{pool.backend_name}' holds "
+          f"{pool.bytes_allocated() / 2**20:.2f} MB, its release_unused -> {after_pool:.1f} MB; "
+          f"malloc_trim -> {after:.1f} MB)", flush=True)
+    return after
+
+
 def scale(items, preds, workers, out_dir, delays=DELAYS_FRAMES, message_log=None):
     """One sweep of ``items`` (run sources, or runs made here) on a LocalCluster of ``workers``,
     its Dask message logs ``message_log`` long (default: what delaycomp's backend sets)."""
@@ -172,6 +198,7 @@ def scale(items, preds, workers, out_dir, delays=DELAYS_FRAMES, message_log=None
             wall = time.perf_counter() - t1
         _, py_peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
+        rss_trim = trimmed_rss_mb()
     finally:
         client.close()
         cluster.close()
@@ -183,7 +210,8 @@ def scale(items, preds, workers, out_dir, delays=DELAYS_FRAMES, message_log=None
     assert n_rec == n_eval and ev.records == (), (n_rec, n_eval)
     size_mb = sum(f.stat().st_size for f in files) / 2**20
     return dict(workers=workers, startup_s=startup, wall_s=wall, eval_per_s=n_eval / wall, rss0_mb=rss0,
-                rss_peak_mb=rs.peak, rss_quarters=rs.at_fractions(), py_peak_mb=py_peak / 2**20, load_before=load0, load_after=load(),
+                rss_peak_mb=rs.peak, rss_quarters=rs.at_fractions(), rss_trim_mb=rss_trim, py_peak_mb=py_peak / 2**20,
+                load_before=load0, load_after=load(),
                 parts=len(files), parquet_mb=size_mb, n_eval=n_eval)
 
 
@@ -222,8 +250,8 @@ def memory(counts, seconds, ship_runs):
           f"'none'; {how}; "
           f"load {load()}", flush=True)
     print("| recordings | sweep (s) | client RSS before / peak (MB) | peak - before (MB) | RSS at 1/4, 1/2, 3/4, end (MB) "
-          "| client Python peak (MB) | load before -> after |")
-    print("|---|---|---|---|---|---|---|")
+          "| after gc + malloc_trim (MB) | client Python peak (MB) | load before -> after |")
+    print("|---|---|---|---|---|---|---|---|")
     for n in counts:
         base = Path(tempfile.mkdtemp(prefix="delaycomp-mem-"))
         try:
@@ -235,7 +263,7 @@ def memory(counts, seconds, ship_runs):
             shutil.rmtree(base, ignore_errors=True)
         print(f"| {n} | {r['wall_s']:.1f} | {r['rss0_mb']:.0f} / {r['rss_peak_mb']:.0f} | "
               f"{r['rss_peak_mb'] - r['rss0_mb']:.1f} | {', '.join(f'{x:.0f}' for x in r['rss_quarters'])} | "
-              f"{r['py_peak_mb']:.1f} | {r['load_before']} -> {r['load_after']} |", flush=True)
+              f"{r['rss_trim_mb']:.0f} | {r['py_peak_mb']:.1f} | {r['load_before']} -> {r['load_after']} |", flush=True)
     return 0
 
 
