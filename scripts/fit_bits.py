@@ -82,19 +82,12 @@ def legacy_fit(t, x, n_sines=13, poly_order=4, log=None):
 
 
 def synthetic(seed, seconds=10.0):
-    """``(t, y)`` of tests/test_backends.py's synthetic run ``seed``."""
-    T = 1 / 60
-    rng = np.random.default_rng(seed)
-    n = int(round(seconds / T))
-    t = np.arange(n) * T
-    u = sum(a * np.sin(2 * np.pi * f * t + rng.uniform(0, 6))
-            for a, f in [(rng.uniform(0.1, 1), rng.uniform(0.05, 1.2)) for _ in range(5)])
-    y = np.zeros(n)
-    dy = np.zeros(n)
-    for k in range(1, n):
-        dy[k] = dy[k - 1] + T * (u[k - 1] - dy[k - 1])
-        y[k] = y[k - 1] + T * dy[k - 1]
-    return t, y
+    """``(t, y)`` of the tests' synthetic plant run ``seed`` (``tests/plant_runs.py``)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from plant_runs import plant_run
+
+    run = plant_run(seed, seconds)
+    return run.t, run.y
 
 
 def load(source):

@@ -30,6 +30,12 @@ use std::time::Instant;
 
 use delaycomp::Filter;
 
+// SplitMix64, for reproducible signals without a dependency (the tests' one).
+#[path = "../tests/common/rng.rs"]
+#[allow(dead_code)]
+mod rng;
+use rng::Rng;
+
 /// A floor kernel: reads the inputs, writes one output per sample.
 type Floor = Box<dyn FnMut(&[&[f64]], &mut [f64])>;
 
@@ -39,19 +45,6 @@ struct Case {
     /// Indices into the signal set [y, dy, ddy, u].
     inputs: &'static [usize],
     floor: Floor,
-}
-
-/// SplitMix64, for reproducible signals without a dependency.
-struct Rng(u64);
-
-impl Rng {
-    fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
 }
 
 /// A pilot-like attitude record at 60 Hz: y, its rate, acceleration and a

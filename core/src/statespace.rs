@@ -522,13 +522,12 @@ fn chunks_avx2<const GUARD: bool, const WY: bool, const UNIT: bool>(f: &mut Stat
     let (c0, c1, c2, c3, c4) = (_mm256_set1_pd(c[0]), _mm256_set1_pd(c[1]), _mm256_set1_pd(c[2]), _mm256_set1_pd(c[3]), _mm256_set1_pd(c[4]));
     let (w_u, w_y, half_t) = (_mm256_set1_pd(it.w_u), _mm256_set1_pd(it.w_y), _mm256_set1_pd(0.5 * it.frame_s));
     let (mut base, mut carry, mut count) = (_mm256_set1_pd(it.base), _mm256_set1_pd(it.carry), it.count);
-    let mut i: __m256d;
+    let mut i = _mm256_set1_pd(it.value);
     // The guard's sums of squares, two chains of two fused multiply-adds.
     let (mut acc_1, mut acc_2) = (_mm256_setzero_pd(), _mm256_setzero_pd());
     // With a y term, g rotated, [g3, g0, g1, g2]; lane 0 of the previous
     // chunk's is the previous frame's g (the state's before the first chunk).
-    let g_prev = it.g_prev;
-    let mut g_rot = _mm256_set1_pd(g_prev);
+    let mut g_rot = _mm256_set1_pd(it.g_prev);
     let nc = yc.len();
     let (dc, ac, uc, oc) = (&dc[..nc], &ac[..nc], &uc[..nc], &mut oc[..nc]);
     // Without it, chunk m's u one frame back, u[k0 + 4m - 1..]: `head`
@@ -583,9 +582,7 @@ fn chunks_avx2<const GUARD: bool, const WY: bool, const UNIT: bool>(f: &mut Stat
         }};
     }
     const PER_BLOCK: usize = INTEGRAL_BLOCK / 4;
-    // The first chunk on its own (`i` is set before any use).
-    counted_chunk!(0);
-    let mut m = 1;
+    let mut m = 0;
     while m < nc && count != 0 {
         counted_chunk!(m);
         m += 1;
@@ -779,7 +776,12 @@ impl StateSpaceFull {
 }
 
 #[cfg(test)]
+#[path = "../tests/common/rng.rs"]
+mod test_rng;
+
+#[cfg(test)]
 mod tests {
+    use super::test_rng::Rng;
     use super::*;
 
     #[test]
@@ -848,21 +850,6 @@ mod tests {
                 }
                 assert_eq!(out[k], s.step(y[k], dy[k], ddy[k], u[k]), "leak {leak:?}, k {k}");
             }
-        }
-    }
-
-    /// SplitMix64 in [0, 1), for reproducible random records.
-    struct Rng(u64);
-    impl Rng {
-        fn unit(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-        }
-        fn below(&mut self, n: usize) -> usize {
-            (self.unit() * n as f64) as usize
         }
     }
 
@@ -968,7 +955,8 @@ mod tests {
         // Non-finite sums fail; an M too small for the test turns it off; a
         // huge M is capped so that an infinite square fails.
         let t = square_bound(1e9);
-        assert!(!(f64::NAN <= t) && !(f64::INFINITY <= t));
+        // (black_box: a NaN literal in a comparison is a lint of its own.)
+        assert!(!(std::hint::black_box(f64::NAN) <= t) && !(f64::INFINITY <= t));
         assert_eq!(square_bound(1e-101), -1.0);
         assert_eq!(square_bound(f64::NAN), -1.0);
         assert_eq!(square_bound(1e300), f64::MAX);
